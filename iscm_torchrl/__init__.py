@@ -1,0 +1,1 @@
+"""Sound-guided exploration (ISCM) on ManiSkill 3 as a TorchRL pipeline."""
