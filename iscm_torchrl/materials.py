@@ -1,0 +1,67 @@
+"""The materials table: one row per material, read by the tasks (physics, colour) and by the audio.
+
+Physical constants are SI: density in kg/m^3, friction coefficients dimensionless, restitution is
+the coefficient of restitution of the material against itself. PhysX combines the restitution of
+two touching bodies by their average, so a cube of restitution ``e_c`` dropped on the table
+(``e_t``) bounces with ``(e_c + e_t) / 2``; :func:`pair_restitution` says so in one place.
+
+Acoustic constants: ``loss_factor`` (eta, dimensionless) sets the decay of every mode,
+``d = pi * f * eta`` in 1/s, and ``wave_speed`` (m/s, sqrt(E/rho)) sets the mode frequencies of a
+body of a given size. Values are typical handbook values (see ``shared/REFERENCE.md``): metal
+(steel) rings longest, then ceramic (porcelain), then wood.
+
+Material ids are the row indices of :data:`MATERIALS` in its fixed order; ``material_id`` keys in
+the env and the audio index this table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["Material", "MATERIALS", "MATERIAL_NAMES", "CUBE_MATERIALS", "material_id", "get_material", "pair_restitution"]
+
+
+@dataclass(frozen=True)
+class Material:
+    """One material's physical, visual and acoustic constants (SI units)."""
+
+    name: str
+    density: float  # kg/m^3
+    static_friction: float
+    dynamic_friction: float
+    restitution: float
+    color: tuple[float, float, float, float]  # linear RGBA in [0, 1]
+    loss_factor: float  # eta: modal decay d = pi * f * eta (1/s)
+    wave_speed: float  # m/s, sqrt(Young's modulus / density)
+
+
+# Cube materials: densities are real (wood ~700, porcelain ~2,400, steel ~7,850); friction and
+# restitution follow the paper's environment (static 0.45 / dynamic 0.4; bounciness wood 0.48,
+# ceramic 0.5, metal 0.6). "table" is hard wood (oak); "robot" is the arm's aluminium shell.
+MATERIALS: tuple[Material, ...] = (
+    Material("wood", 700.0, 0.45, 0.4, 0.48, (0.45, 0.27, 0.12, 1.0), 0.1, 3960.0),
+    Material("metal", 7850.0, 0.45, 0.4, 0.6, (0.60, 0.05, 0.05, 1.0), 0.006, 5050.0),
+    Material("ceramic", 2400.0, 0.45, 0.4, 0.5, (0.10, 0.25, 0.85, 1.0), 0.04, 5400.0),
+    Material("table", 750.0, 0.45, 0.4, 0.5, (0.80, 0.78, 0.72, 1.0), 0.1, 4200.0),
+    Material("robot", 2700.0, 0.6, 0.5, 0.3, (0.85, 0.85, 0.87, 1.0), 0.014, 5100.0),
+)
+MATERIAL_NAMES: tuple[str, ...] = tuple(m.name for m in MATERIALS)
+CUBE_MATERIALS: tuple[str, ...] = ("wood", "metal", "ceramic")
+
+
+def material_id(name: str) -> int:
+    """Index of material ``name`` in :data:`MATERIALS`; ValueError naming the allowed ones."""
+    try:
+        return MATERIAL_NAMES.index(name)
+    except ValueError:
+        raise ValueError(f"unknown material {name!r}; allowed: {', '.join(MATERIAL_NAMES)}") from None
+
+
+def get_material(name: str) -> Material:
+    """The :class:`Material` row called ``name``."""
+    return MATERIALS[material_id(name)]
+
+
+def pair_restitution(a: str, b: str) -> float:
+    """Coefficient of restitution PhysX uses between materials ``a`` and ``b`` (their average)."""
+    return 0.5 * (get_material(a).restitution + get_material(b).restitution)

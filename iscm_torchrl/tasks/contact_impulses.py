@@ -1,0 +1,185 @@
+"""Per-substep contact impulses on a set of cubes: the physical signal the impact sound is made from.
+
+PhysX reports contact impulses for the last physics substep only, so :class:`ContactImpulseRecorder`
+is called after every substep (ManiSkill's ``_after_simulation_step``) and fills, for each of the
+C cubes and each of the S substeps of a control step:
+
+- ``impact_impulse`` [N, C, S] (N*s): the impact part of the contact impulse. A resting or steadily
+  pushed cube receives the same impulse ``F * dt`` every substep; an impact adds a spike on top.
+  So the impact impulse is the rise of each (cube, partner kind) impulse magnitude over the
+  previous substep, clipped at zero: a drop gives about ``m * v * (1 + e)`` in the substep of the
+  impact and resting contact gives (near) zero.
+- ``impact_partner`` [N, C, S] (int64): the kind of body that contributed most of that impact,
+  :data:`PARTNER_NONE` (0, no impact), :data:`PARTNER_TABLE` (1, the table or the floor),
+  :data:`PARTNER_ROBOT` (2), :data:`PARTNER_CUBE` (3, another cube).
+- ``scrape`` [N, C, S] (W = N*m/s): sliding speed times normal force, summed over the cube's
+  contacts; the speed is the relative velocity of the two bodies' centres of mass, tangential
+  to the contact impulse, and the normal force is the impulse magnitude over the substep.
+
+The same pair-wise quantities are read on both backends: on ``physx_cpu`` from one
+``get_contacts()`` call per substep; on ``physx_cuda`` from one batched contact-pair impulse query
+created once for all pairs of all sub-scenes.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+
+from mani_skill.envs.scene import ManiSkillScene
+from mani_skill.utils.structs import Actor, Link
+
+PARTNER_NONE, PARTNER_TABLE, PARTNER_ROBOT, PARTNER_CUBE = 0, 1, 2, 3
+PARTNER_NAMES = ("none", "table", "robot", "cube")
+_KINDS = 3  # partner kinds that carry impulses: table, robot, cube
+
+
+class ContactImpulseRecorder:
+    """Accumulates per-substep impact impulses, partners and scrape for ``cubes``.
+
+    Args:
+        scene: the ManiSkill scene (CPU or GPU backend).
+        cubes: the C cube actors, in the order of the output's cube axis.
+        surfaces: static or kinematic actors counted as :data:`PARTNER_TABLE` (table, floor).
+        robot_links: the robot's links, counted as :data:`PARTNER_ROBOT`.
+        substeps: physics substeps per control step, S.
+        min_impulse: rises below this (N*s) are solver jitter of resting contacts (measured at
+            rest: under 4e-5 N*s) and count as no impact.
+    """
+
+    def __init__(self, scene: ManiSkillScene, cubes: Sequence[Actor], surfaces: Sequence[Actor],
+                 robot_links: Sequence[Link], substeps: int, min_impulse: float = 1e-4):
+        self.scene = scene
+        self.cubes = list(cubes)
+        self.robot_links = list(robot_links)
+        self.num_envs = scene.num_envs
+        self.device = scene.device
+        self.substeps = substeps
+        self.dt = scene.px.timestep
+        self.min_impulse = min_impulse
+        n_cubes = len(self.cubes)
+
+        # Pairs (a, b): a is always a cube; b is a surface, a robot link or a later cube.
+        # Velocity table rows: cubes 0..C-1, links C..C+L-1, a zero row for static surfaces.
+        zero_row = n_cubes + len(self.robot_links)
+        pairs: list[tuple[object, object, int, int, int]] = []  # (a, b, kind, b_cube, b_vel_row)
+        for i, cube in enumerate(self.cubes):
+            pairs += [(cube, s, PARTNER_TABLE, -1, zero_row) for s in surfaces]
+            pairs += [(cube, link, PARTNER_ROBOT, -1, n_cubes + j) for j, link in enumerate(self.robot_links)]
+            pairs += [(cube, other, PARTNER_CUBE, j, j) for j, other in enumerate(self.cubes) if j > i]
+        self._pairs = pairs
+        dev = self.device
+        self._pair_cube = torch.tensor([self.cubes.index(p[0]) for p in pairs], device=dev)
+        self._pair_kind = torch.tensor([p[2] - 1 for p in pairs], device=dev)
+        self._pair_other_cube = torch.tensor([p[3] for p in pairs], device=dev)
+        self._pair_vel_row = torch.tensor([p[4] for p in pairs], device=dev)
+        is_cube_pair = self._pair_other_cube >= 0
+        # Cube-cube pairs act on both cubes: scatter them a second time onto the other cube.
+        self._scatter_cube = torch.cat([self._pair_cube, self._pair_other_cube[is_cube_pair]])
+        self._scatter_kind = torch.cat([self._pair_kind, self._pair_kind[is_cube_pair]])
+        self._scatter_pair = torch.cat([torch.arange(len(pairs), device=dev),
+                                        torch.nonzero(is_cube_pair).flatten()])
+
+        if scene.gpu_sim_enabled:
+            # Query order: pair-major, sub-scene-minor, so the result reshapes to [P, N, 3].
+            body_pairs = [(a._bodies[n], b._bodies[n]) for a, b, *_ in pairs for n in range(self.num_envs)]
+            self._gpu_query = scene.px.gpu_create_contact_pair_impulse_query(body_pairs)
+        else:
+            # One env: contacts are matched to pairs by entity, and both bodies' velocities are read
+            # from the contact itself (static bodies have none).
+            self._cpu_pair_index = {}
+            for p, (a, b, *_) in enumerate(pairs):
+                ea, eb = a._bodies[0].entity, b._bodies[0].entity
+                self._cpu_pair_index[(ea, eb)] = (p, 1.0)
+                self._cpu_pair_index[(eb, ea)] = (p, -1.0)
+
+        # Raw per-substep data, reduced once per control step by finish_step().
+        self._raw_impulse = torch.zeros(substeps, self.num_envs, len(pairs), 3, device=dev)
+        self._raw_v_rel = torch.zeros(substeps, self.num_envs, len(pairs), 3, device=dev)
+        if not scene.gpu_sim_enabled:
+            self._np_impulse = self._raw_impulse.numpy()
+            self._np_v_rel = self._raw_v_rel.numpy()
+
+        shape = (self.num_envs, n_cubes, substeps)
+        self.impact_impulse = torch.zeros(shape, device=dev)
+        self.impact_partner = torch.zeros(shape, dtype=torch.long, device=dev)
+        self.scrape = torch.zeros(shape, device=dev)
+        self._prev_magnitude = torch.zeros(self.num_envs, n_cubes, _KINDS, device=dev)
+        # Sub-scenes just reset: their first substep sets the contact history and is no impact
+        # (cubes are placed at rest, so the first resting impulse is not a rise).
+        self._fresh = torch.ones(self.num_envs, dtype=torch.bool, device=dev)
+        self._substep = 0
+
+    def reset(self, env_idx: torch.Tensor) -> None:
+        """Forget the contact history of the sub-scenes ``env_idx`` (their cubes were teleported)."""
+        self._prev_magnitude[env_idx] = 0.0
+        self._fresh[env_idx] = True
+        self.impact_impulse[env_idx] = 0.0
+        self.impact_partner[env_idx] = PARTNER_NONE
+        self.scrape[env_idx] = 0.0
+
+    def begin_step(self) -> None:
+        """Start a control step: the next substep recorded goes into slot 0."""
+        self._raw_impulse.zero_()
+        self._raw_v_rel.zero_()
+        self._substep = 0
+
+    def record_substep(self) -> None:
+        """Store the last substep's pair impulses and relative velocities (call after each substep)."""
+        k = self._substep
+        if k >= self.substeps:
+            raise RuntimeError(f"more than {self.substeps} substeps recorded in one control step; "
+                               "call begin_step() before each control step")
+        if self.scene.gpu_sim_enabled:
+            self.scene.px.gpu_query_contact_pair_impulses(self._gpu_query)
+            imp = self._gpu_query.cuda_impulses.torch().reshape(len(self._pairs), self.num_envs, 3)
+            self._raw_impulse[k] = imp.transpose(0, 1)
+            self.scene._gpu_fetch_all()
+            vel = torch.stack([c.linear_velocity for c in self.cubes] + [l.linear_velocity for l in self.robot_links]
+                              + [torch.zeros(self.num_envs, 3, device=self.device)], dim=1)
+            self._raw_v_rel[k] = vel[:, self._pair_cube] - vel[:, self._pair_vel_row]
+        else:
+            imp, v_rel, index = self._np_impulse[k, 0], self._np_v_rel[k, 0], self._cpu_pair_index
+            for contact in self.scene.px.get_contacts():
+                b0, b1 = contact.bodies
+                hit = index.get((b0.entity, b1.entity))
+                if hit is None:
+                    continue
+                p, sign = hit
+                for point in contact.points:
+                    imp[p] += point.impulse
+                # v(a) - v(b), with a the pair's cube; the sign says which body a is.
+                v0 = b0.linear_velocity if hasattr(b0, "linear_velocity") else 0.0
+                v1 = b1.linear_velocity if hasattr(b1, "linear_velocity") else 0.0
+                v_rel[p] = sign * (v0 - v1)
+        self._substep = k + 1
+
+    def finish_step(self) -> None:
+        """Reduce the step's substeps to ``impact_impulse``, ``impact_partner`` and ``scrape``."""
+        imp = self._raw_impulse.transpose(0, 1)  # [N, S, P, 3]
+        magnitude = imp.norm(dim=-1)  # [N, S, P]
+        normal = imp / magnitude.clamp_min(1e-12).unsqueeze(-1)
+        v_rel = self._raw_v_rel.transpose(0, 1)
+        v_tan = v_rel - (v_rel * normal).sum(-1, keepdim=True) * normal
+        scrape_pair = v_tan.norm(dim=-1) * magnitude / self.dt  # [N, S, P]
+
+        n, s, n_cubes = self.num_envs, self.substeps, len(self.cubes)
+        flat = self._scatter_cube * _KINDS + self._scatter_kind
+        per_kind = torch.zeros(n, s, n_cubes * _KINDS, device=self.device)
+        per_kind.index_add_(2, flat, magnitude[..., self._scatter_pair])
+        per_kind = per_kind.view(n, s, n_cubes, _KINDS)
+        scrape = torch.zeros(n, s, n_cubes, device=self.device)
+        scrape.index_add_(2, self._scatter_cube, scrape_pair[..., self._scatter_pair])
+
+        prev = torch.cat([self._prev_magnitude[:, None], per_kind[:, :-1]], dim=1)
+        rise = (per_kind - prev).clamp_min(0.0)  # [N, S, C, kinds]
+        rise[:, 0].masked_fill_(self._fresh[:, None, None], 0.0)
+        rise.masked_fill_(rise < self.min_impulse, 0.0)
+        self._fresh.zero_()
+        self._prev_magnitude = per_kind[:, -1]
+        impact = rise.sum(-1)  # [N, S, C]
+        partner = torch.where(impact > 0, rise.argmax(-1) + 1, PARTNER_NONE)
+        self.impact_impulse = impact.transpose(1, 2).contiguous()
+        self.impact_partner = partner.transpose(1, 2).contiguous()
+        self.scrape = scrape.transpose(1, 2).contiguous()

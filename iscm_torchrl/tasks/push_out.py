@@ -1,0 +1,222 @@
+"""PushOut tasks: push every cube out of a red circle on a table with an OpenManipulator-Pro.
+
+**Task description.** A table top at z = 0 carries a red ring of radius 0.2 m (visual only,
+no collision) centred at the world origin, 0.35 m in front of the robot base. Cubes of edge
+:data:`CUBE_SIZE` made of wood, metal or ceramic (real densities, friction and restitution from
+:mod:`iscm_torchrl.materials`) start inside it. One 84x84 RGB camera 0.8 m above the table looks
+down at the circle; a microphone sits beside it (:attr:`PushOutEnv.mic_position`).
+
+**Randomisations.** One cube: uniform in the disc of radius 0.1 m around the centre. Three cubes:
+at (+0.1, +0.1), (-0.1, +0.1) and (0, -0.1) m, each with a uniform jitter of +-1 cm. Yaw uniform in
+[0, pi/2). The robot starts at its ``rest`` keyframe.
+
+**Success.** Every cube's centre is outside the circle in xy (a cube that fell off the table
+counts). Sparse reward -1/50 per step plus 1 at success; terminated at success, truncated at 50
+steps.
+
+**Contact impulses.** Every step's ``info`` holds ``impact_impulse`` [N, C] (N*s, summed over the
+step's substeps) and, per substep, ``impact_impulse_substeps``, ``impact_partner`` and ``scrape``
+[N, C, S] (see :mod:`iscm_torchrl.tasks.contact_impulses`), with ``material_id`` and
+``mic_distance`` [N, C].
+
+Registered tasks: ``PushOutThree-v1`` (wood, metal, ceramic), ``PushOutWood-v1``,
+``PushOutMetal-v1``, ``PushOutCeramic-v1``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import sapien
+import torch
+
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils import sapien_utils
+from mani_skill.utils.registration import register_env
+from mani_skill.utils.structs import Actor, Pose
+from mani_skill.utils.structs.types import SceneConfig, SimConfig
+
+from iscm_torchrl.materials import get_material, material_id
+
+from .contact_impulses import ContactImpulseRecorder
+from .robots.open_manipulator_p import OpenManipulatorP
+
+CUBE_SIZE = 0.045  # m, edge length of every cube
+CIRCLE_RADIUS = 0.2  # m
+ROBOT_BASE_X = -0.35  # m, robot base in front of (behind) the circle centre at the origin
+CAMERA_HEIGHT = 0.8  # m above the table top
+TABLE_HALF_SIZE = (0.55, 0.6)  # m, table top from x = -0.6 to 0.5 and y = -0.6 to 0.6
+TABLE_CENTRE_X = -0.05
+TABLE_HEIGHT = 0.75  # m, the floor is this far below the table top
+MAX_EPISODE_STEPS = 50
+# Restitution acts only above this approach speed (PhysX's default, 2 m/s, would silence every
+# tabletop impact: a 2 cm drop lands at 0.63 m/s).
+BOUNCE_THRESHOLD = 0.2  # m/s
+
+
+class PushOutEnv(BaseEnv):
+    """Base of the PushOut tasks; subclasses set :attr:`cube_material_names` (and register)."""
+
+    SUPPORTED_ROBOTS = ["open_manipulator_p"]
+    SUPPORTED_REWARD_MODES = ("sparse", "none")
+    agent: OpenManipulatorP
+
+    cube_material_names: tuple[str, ...] = ()
+    # Reference positions (m) of the cubes; a single cube is placed at random instead.
+    three_cube_xy = ((0.1, 0.1), (-0.1, 0.1), (0.0, -0.1))
+    jitter = 0.01  # m
+    single_cube_radius = 0.1  # m
+    mic_position = (0.0, 0.05, CAMERA_HEIGHT)  # m, beside the camera
+
+    def __init__(self, *args, robot_uids: str = "open_manipulator_p", obs_mode: str = "rgb",
+                 reward_mode: str = "sparse", **kwargs):
+        if not self.cube_material_names:
+            raise TypeError(f"{type(self).__name__} sets no cube_material_names; use a registered PushOut task")
+        self.cube_materials: list[str] = list(self.cube_material_names)
+        self.cubes: list[Actor] = []
+        super().__init__(*args, robot_uids=robot_uids, obs_mode=obs_mode, reward_mode=reward_mode, **kwargs)
+
+    @property
+    def _default_sim_config(self) -> SimConfig:
+        return SimConfig(sim_freq=100, control_freq=20, scene_config=SceneConfig(bounce_threshold=BOUNCE_THRESHOLD))
+
+    @property
+    def _default_sensor_configs(self):
+        # Straight down at the circle; image "up" is +x, away from the robot base.
+        pose = sapien_utils.look_at(eye=[0.0, 0.0, CAMERA_HEIGHT], target=[0.0, 0.0, 0.0], up=[1.0, 0.0, 0.0])
+        return [CameraConfig("base_camera", pose=pose, width=84, height=84, fov=0.9, near=0.01, far=3.0)]
+
+    @property
+    def _default_human_render_camera_configs(self):
+        pose = sapien_utils.look_at([0.55, 0.55, 0.55], [-0.05, 0.0, 0.05])
+        return CameraConfig("render_camera", pose=pose, width=512, height=512, fov=1.0, near=0.01, far=5.0)
+
+    def _load_agent(self, options: dict):
+        super()._load_agent(options, sapien.Pose(p=[ROBOT_BASE_X, 0.0, 0.0]))
+
+    def _load_scene(self, options: dict):
+        table = get_material("table")
+        table_mat = sapien.physx.PhysxMaterial(table.static_friction, table.dynamic_friction, table.restitution)
+        hx, hy = TABLE_HALF_SIZE
+        self.table = self._build_box("table", (hx, hy, 0.02), table.color, table_mat, "static",
+                                     (TABLE_CENTRE_X, 0.0, -0.02))
+        self.floor = self._build_box("floor", (3.0, 3.0, 0.05), (0.35, 0.35, 0.38, 1.0), table_mat, "static",
+                                     (0.0, 0.0, -TABLE_HEIGHT - 0.05))
+        # A red ring: a red disc under a table-coloured one, both visual only.
+        builder = self.scene.create_actor_builder()
+        up = sapien.Pose(q=[np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])  # cylinder axis x -> z
+        builder.add_cylinder_visual(pose=sapien.Pose(p=[0, 0, 5e-4]) * up, radius=CIRCLE_RADIUS, half_length=5e-4,
+                                    material=sapien.render.RenderMaterial(base_color=[0.9, 0.05, 0.05, 1.0]))
+        builder.add_cylinder_visual(pose=sapien.Pose(p=[0, 0, 1.5e-3]) * up, radius=CIRCLE_RADIUS - 0.012,
+                                    half_length=5e-4, material=sapien.render.RenderMaterial(base_color=table.color))
+        builder.initial_pose = sapien.Pose()
+        self.circle = builder.build_kinematic(name="circle")
+
+        self.cubes = []
+        for i, name in enumerate(self.cube_materials):
+            m = get_material(name)
+            phys = sapien.physx.PhysxMaterial(m.static_friction, m.dynamic_friction, m.restitution)
+            self.cubes.append(self._build_box(f"cube_{i}_{name}", (CUBE_SIZE / 2,) * 3, m.color, phys, "dynamic",
+                                              (0.0, 0.3 * i, CUBE_SIZE / 2), density=m.density))
+        self._material_ids = torch.tensor([material_id(n) for n in self.cube_materials], device=self.device)
+        self._mic = torch.tensor(self.mic_position, device=self.device)
+        self.impulses = ContactImpulseRecorder(
+            self.scene, self.cubes, surfaces=[self.table, self.floor], robot_links=self.agent.robot.links,
+            substeps=self._sim_steps_per_control)
+
+    def _build_box(self, name: str, half_size, color, material, body_type: str, p, density: float = 1000.0) -> Actor:
+        builder = self.scene.create_actor_builder()
+        builder.add_box_collision(half_size=half_size, material=material, density=density)
+        builder.add_box_visual(half_size=half_size, material=sapien.render.RenderMaterial(base_color=list(color)))
+        builder.initial_pose = sapien.Pose(p=list(p))
+        return {"static": builder.build_static, "dynamic": builder.build}[body_type](name=name)
+
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        with torch.device(self.device):
+            b = len(env_idx)
+            self.agent.reset(torch.as_tensor(self.agent.keyframes["rest"].qpos, dtype=torch.float32))
+            if len(self.cubes) == 1:
+                r = self.single_cube_radius * torch.sqrt(torch.rand(b))
+                phi = 2 * np.pi * torch.rand(b)
+                xy = torch.stack([r * torch.cos(phi), r * torch.sin(phi)], dim=-1)[:, None]
+            else:
+                ref = torch.tensor(self.three_cube_xy[: len(self.cubes)], dtype=torch.float32)
+                xy = ref[None] + (torch.rand(b, len(self.cubes), 2) * 2 - 1) * self.jitter
+            for i, cube in enumerate(self.cubes):
+                yaw = torch.rand(b) * (np.pi / 2)
+                q = torch.stack([torch.cos(yaw / 2), torch.zeros(b), torch.zeros(b), torch.sin(yaw / 2)], dim=-1)
+                p = torch.cat([xy[:, i], torch.full((b, 1), CUBE_SIZE / 2)], dim=-1)
+                cube.set_pose(Pose.create_from_pq(p=p, q=q))
+                cube.set_linear_velocity(torch.zeros(b, 3))
+                cube.set_angular_velocity(torch.zeros(b, 3))
+            self.impulses.reset(env_idx)
+
+    def _before_control_step(self):
+        self.impulses.begin_step()
+
+    def _after_simulation_step(self):
+        self.impulses.record_substep()
+
+    def _after_control_step(self):
+        self.impulses.finish_step()
+
+    def _cube_positions(self) -> torch.Tensor:
+        """Cube centres [N, C, 3] (m)."""
+        return torch.stack([c.pose.p for c in self.cubes], dim=1)
+
+    def evaluate(self) -> dict[str, torch.Tensor]:
+        pos = self._cube_positions()
+        outside = torch.linalg.norm(pos[..., :2], dim=-1) > CIRCLE_RADIUS  # circle centre at origin
+        rec = self.impulses
+        return dict(
+            success=outside.all(dim=-1),
+            impact_impulse=rec.impact_impulse.sum(-1),
+            impact_impulse_substeps=rec.impact_impulse.clone(),
+            impact_partner=rec.impact_partner.clone(),
+            scrape=rec.scrape.clone(),
+            material_id=self._material_ids.expand(self.num_envs, -1),
+            mic_distance=torch.linalg.norm(pos - self._mic, dim=-1),
+        )
+
+    def _get_obs_agent(self):
+        # The paper's agent sees pixels only: no proprioception unless the state is asked for.
+        return super()._get_obs_agent() if self.obs_mode_struct.use_state else dict()
+
+    def _get_obs_extra(self, info: dict):
+        if not self.obs_mode_struct.use_state:
+            return dict()
+        return dict(tcp_pose=self.agent.tcp.pose.raw_pose,
+                    cube_pose=torch.cat([c.pose.raw_pose for c in self.cubes], dim=-1))
+
+    def compute_sparse_reward(self, obs: Any, action: torch.Tensor, info: dict) -> torch.Tensor:
+        return info["success"].float() - 1.0 / MAX_EPISODE_STEPS
+
+
+@register_env("PushOutThree-v1", max_episode_steps=MAX_EPISODE_STEPS)
+class PushOutThreeEnv(PushOutEnv):
+    """Three cubes, wood, metal and ceramic (the pre-training task)."""
+
+    cube_material_names = ("wood", "metal", "ceramic")
+
+
+@register_env("PushOutWood-v1", max_episode_steps=MAX_EPISODE_STEPS)
+class PushOutWoodEnv(PushOutEnv):
+    """One brown wooden cube."""
+
+    cube_material_names = ("wood",)
+
+
+@register_env("PushOutMetal-v1", max_episode_steps=MAX_EPISODE_STEPS)
+class PushOutMetalEnv(PushOutEnv):
+    """One red metal cube."""
+
+    cube_material_names = ("metal",)
+
+
+@register_env("PushOutCeramic-v1", max_episode_steps=MAX_EPISODE_STEPS)
+class PushOutCeramicEnv(PushOutEnv):
+    """One blue ceramic cube (the fine-tuning task)."""
+
+    cube_material_names = ("ceramic",)
