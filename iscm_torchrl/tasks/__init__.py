@@ -9,6 +9,7 @@ from .push_out import (
     PushOutMetalEnv,
     PushOutThreeEnv,
     PushOutWoodEnv,
+    check_action,
 )
 from .robots import OpenManipulatorP
 
@@ -22,6 +23,6 @@ TASKS = {
 
 __all__ = [
     "TASKS", "PushOutEnv", "PushOutThreeEnv", "PushOutWoodEnv", "PushOutMetalEnv", "PushOutCeramicEnv",
-    "OpenManipulatorP", "CUBE_SIZE", "CIRCLE_RADIUS",
+    "OpenManipulatorP", "check_action", "CUBE_SIZE", "CIRCLE_RADIUS",
     "PARTNER_NONE", "PARTNER_TABLE", "PARTNER_ROBOT", "PARTNER_CUBE", "PARTNER_NAMES",
 ]

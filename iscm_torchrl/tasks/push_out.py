@@ -56,6 +56,12 @@ MAX_EPISODE_STEPS = 50
 BOUNCE_THRESHOLD = 0.2  # m/s
 
 
+def check_action(action: Any) -> None:
+    """Raise ValueError if ``action`` holds NaN or infinite values (PhysX would turn them into NaN poses)."""
+    if action is not None and not torch.isfinite(torch.as_tensor(action)).all():
+        raise ValueError("action holds NaN or infinite values; actions must be finite numbers in [-1, 1]")
+
+
 class PushOutEnv(BaseEnv):
     """Base of the PushOut tasks; subclasses set :attr:`cube_material_names` (and register)."""
 
@@ -71,12 +77,15 @@ class PushOutEnv(BaseEnv):
     mic_position = (0.0, 0.05, CAMERA_HEIGHT)  # m, beside the camera
 
     def __init__(self, *args, robot_uids: str = "open_manipulator_p", obs_mode: str = "rgb",
-                 reward_mode: str = "sparse", **kwargs):
+                 reward_mode: str = "sparse", enhanced_determinism: bool = True, **kwargs):
         if not self.cube_material_names:
             raise TypeError(f"{type(self).__name__} sets no cube_material_names; use a registered PushOut task")
         self.cube_materials: list[str] = list(self.cube_material_names)
         self.cubes: list[Actor] = []
-        super().__init__(*args, robot_uids=robot_uids, obs_mode=obs_mode, reward_mode=reward_mode, **kwargs)
+        # enhanced_determinism: unseeded resets draw their layout from the env's own seeded RNG,
+        # not from torch's global one, so a seed fixes every episode that follows.
+        super().__init__(*args, robot_uids=robot_uids, obs_mode=obs_mode, reward_mode=reward_mode,
+                         enhanced_determinism=enhanced_determinism, **kwargs)
 
     @property
     def _default_sim_config(self) -> SimConfig:
@@ -152,6 +161,15 @@ class PushOutEnv(BaseEnv):
                 cube.set_linear_velocity(torch.zeros(b, 3))
                 cube.set_angular_velocity(torch.zeros(b, 3))
             self.impulses.reset(env_idx)
+
+    def step(self, action):
+        check_action(action)
+        return super().step(action)
+
+    def set_state_dict(self, state: dict, env_idx: torch.Tensor | None = None):
+        super().set_state_dict(state, env_idx)
+        # Teleported bodies: their contact history no longer applies.
+        self.impulses.reset(torch.arange(self.num_envs, device=self.device) if env_idx is None else env_idx)
 
     def _before_control_step(self):
         self.impulses.begin_step()

@@ -152,3 +152,13 @@ class OpenManipulatorP(BaseAgent):
 
     def _after_init(self):
         self.tcp = self.robot.links_map[self.ee_link_name]
+
+    def ee_pos_action(self, p_world: torch.Tensor, gripper: float = -1.0) -> torch.Tensor:
+        """The ``pd_ee_pos`` action [N, 4] in [-1, 1] that moves the tool centre to ``p_world`` [N, 3] (m).
+
+        Targets outside :attr:`ee_workspace` are clipped to it; ``gripper`` -1 closes, +1 opens.
+        """
+        low, high = (torch.tensor(v, device=self.device) for v in self.ee_workspace)
+        p_base = torch.as_tensor(p_world, device=self.device, dtype=torch.float32) - self.robot.pose.p
+        a = ((p_base - low) / (high - low) * 2 - 1).clamp(-1, 1)
+        return torch.cat([a, torch.full_like(a[..., :1], gripper)], dim=-1)

@@ -1,0 +1,31 @@
+"""A scripted pushing policy for the PushOut tasks: demos, listening and tests, not learning.
+
+For each cube in turn the tool moves above the cube on the circle-centre side, lowers to the table,
+pushes the cube sideways (along +-y, away from the centre line) to the edge of the workspace and
+rises again. The waypoints are planned from the cube positions at the start of the episode.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .push_out import PushOutEnv
+
+# Steps spent moving to each waypoint: above, down, push, up.
+_PHASES = ((0.08, 4), (0.015, 3), (0.015, 5), (0.08, 2))
+_BEHIND = 0.06  # m, from the cube centre to the tool before the push
+_PUSH_Y = 0.30  # m, |y| the tool pushes to (clipped to the workspace)
+
+
+def scripted_push_actions(env: PushOutEnv) -> list[torch.Tensor]:
+    """``pd_ee_pos`` actions [N, 4] that push each cube of ``env`` out sideways, in cube order."""
+    actions = []
+    for cube in env.cubes:
+        p = cube.pose.p  # [N, 3]
+        side = torch.where(p[:, 1] >= 0, 1.0, -1.0)
+        start_y = p[:, 1] - side * _BEHIND
+        for k, (z, steps) in enumerate(_PHASES):
+            y = start_y if k < 2 else side * _PUSH_Y
+            target = torch.stack([p[:, 0], y, torch.full_like(y, z)], dim=-1)
+            actions += [env.agent.ee_pos_action(target)] * steps
+    return actions

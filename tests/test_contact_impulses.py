@@ -1,0 +1,98 @@
+"""Contact impulses checked against physics: drops, rest, sliding, partners."""
+
+import math
+
+import pytest
+import torch
+from mani_skill.utils.structs import Pose
+
+from iscm_torchrl.materials import pair_restitution
+from iscm_torchrl.tasks import CUBE_SIZE, PARTNER_CUBE, PARTNER_ROBOT, PARTNER_TABLE
+from iscm_torchrl.tasks.scripted import scripted_push_actions
+
+from .conftest import PARK, SINGLE_TASKS, make
+
+G = 9.81
+
+
+def _substep_series(env, steps, action=PARK):
+    """Per-substep impact impulse, partner and scrape of every cube over ``steps`` steps: [C, steps*S]."""
+    imp, partner, scrape = [], [], []
+    for _ in range(steps):
+        _, _, _, _, info = env.step(action)
+        imp.append(info["impact_impulse_substeps"][0])
+        partner.append(info["impact_partner"][0])
+        scrape.append(info["scrape"][0])
+        assert torch.allclose(info["impact_impulse"][0], info["impact_impulse_substeps"][0].sum(-1))
+    return torch.cat(imp, -1), torch.cat(partner, -1), torch.cat(scrape, -1)
+
+
+@pytest.fixture(scope="module", params=list(SINGLE_TASKS))
+def single(request):
+    env = make(SINGLE_TASKS[request.param])
+    yield request.param, env
+    env.close()
+
+
+@pytest.mark.parametrize("h", [0.02, 0.05, 0.1])
+def test_drop_impulse_matches_m_sqrt_2gh_1_plus_e(single, h):
+    material, env = single
+    env.reset(seed=0)
+    cube = env.cubes[0]
+    cube.set_pose(Pose.create_from_pq(p=torch.tensor([[0.05, 0.05, CUBE_SIZE / 2 + h]])))
+    imp, partner, _ = _substep_series(env, 8)
+    first = imp[0].nonzero().flatten()[0].item()
+    m = cube._bodies[0].mass
+    expect = m * math.sqrt(2 * G * h) * (1 + pair_restitution(material, "table"))
+    assert imp[0, first].item() == pytest.approx(expect, rel=0.08)
+    assert partner[0, first].item() == PARTNER_TABLE
+    # The impact lands in the substep of the free-fall time sqrt(2h/g) (substeps of 10 ms).
+    dt = env.scene.px.timestep
+    assert abs((first + 1) * dt - math.sqrt(2 * h / G)) <= dt
+    # The bounce lands later with a smaller impulse (restitution < 1).
+    later = imp[0, first + 1:]
+    assert 0 < later.max() < imp[0, first]
+
+
+def test_silence_at_rest(three_state):
+    three_state.reset(seed=0)
+    imp, partner, scrape = _substep_series(three_state, 30)
+    assert imp.abs().max() == 0 and (partner == 0).all()
+    assert scrape.max() < 0.05  # W; the settling cubes creep by less than a few mm/s
+
+
+def test_sliding_cube_scrapes_with_speed_times_normal_force(single):
+    _, env = single
+    env.reset(seed=0)
+    cube = env.cubes[0]
+    cube.set_pose(Pose.create_from_pq(p=torch.tensor([[-0.05, 0.0, CUBE_SIZE / 2]])))
+    cube.set_linear_velocity(torch.tensor([[0.5, 0.0, 0.0]]))
+    imp, _, scrape = _substep_series(env, 1)
+    m = cube._bodies[0].mass
+    v = cube.linear_velocity[0, 0].item()
+    # Sliding at 0.5 m/s decelerated by friction: speed x normal force, normal force = m g.
+    assert scrape[0, 0].item() == pytest.approx(0.5 * m * G, rel=0.15)
+    assert scrape[0, -1].item() == pytest.approx(v * m * G, rel=0.15)
+    assert imp.sum() < 0.05 * m  # no impact from smooth sliding
+
+
+def test_robot_and_cube_partners(three_state):
+    env = three_state
+    env.reset(seed=0)
+    partners = set()
+    for action in scripted_push_actions(env)[:14]:
+        _, _, _, _, info = env.step(action)
+        partners |= set(info["impact_partner"][0, 0].tolist())
+    assert PARTNER_ROBOT in partners
+
+    env.reset(seed=0)  # drop the metal cube on the wooden one
+    wood = env.cubes[0].pose.p
+    env.cubes[1].set_pose(Pose.create_from_pq(p=wood + torch.tensor([[0.0, 0.0, CUBE_SIZE + 0.03]])))
+    imp, partner, _ = _substep_series(env, 4)
+    hit = (partner[1] == PARTNER_CUBE).nonzero().flatten()
+    assert len(hit) > 0
+    k = hit[0].item()
+    assert partner[0, k].item() == PARTNER_CUBE  # both cubes feel the impact
+    # The metal cube's impulse on the wooden one is pressed on into the table: the wooden cube
+    # takes the cube-cube impulse plus the rise of its table contact.
+    assert imp[0, k].item() >= imp[1, k].item() > 0.1

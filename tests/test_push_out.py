@@ -1,0 +1,194 @@
+"""PushOut tasks: resets, determinism, state round trip, reward and success, rendering."""
+
+import numpy as np
+import pytest
+import torch
+from mani_skill.utils.structs import Pose
+
+from iscm_torchrl.materials import get_material
+from iscm_torchrl.tasks import CIRCLE_RADIUS, CUBE_SIZE
+from iscm_torchrl.tasks.scripted import scripted_push_actions
+
+from .conftest import PARK, SINGLE_TASKS, make
+
+
+def _cube_xy(env):
+    return torch.stack([c.pose.p[0, :2] for c in env.cubes])
+
+
+def test_base_env_exposes_cubes_and_materials(three_state):
+    assert three_state.cube_materials == ["wood", "metal", "ceramic"]
+    assert len(three_state.cubes) == 3
+    masses = [c._bodies[0].mass for c in three_state.cubes]
+    for m, name in zip(masses, three_state.cube_materials):
+        assert m == pytest.approx(get_material(name).density * CUBE_SIZE**3, rel=1e-4)
+
+
+def test_three_cube_reset_near_reference_positions(three_state):
+    for seed in range(5):
+        three_state.reset(seed=seed)
+        ref = torch.tensor(three_state.three_cube_xy)
+        assert (_cube_xy(three_state) - ref).abs().max() <= three_state.jitter + 1e-6
+        z = torch.stack([c.pose.p[0, 2] for c in three_state.cubes])
+        assert torch.allclose(z, torch.full((3,), CUBE_SIZE / 2))
+
+
+def test_single_cube_reset_within_a_tenth_of_the_centre():
+    env = make("PushOutWood-v1")
+    radii = []
+    for seed in range(20):
+        env.reset(seed=seed)
+        radii.append(torch.linalg.norm(_cube_xy(env)[0]).item())
+    assert max(radii) <= 0.1 + 1e-6
+    assert np.std(radii) > 0.01, "the cube position is not randomised"
+    env.close()
+
+
+def test_seeded_reset_reproduces_the_observation(three_rgb):
+    obs_a, _ = three_rgb.reset(seed=7)
+    pix_a = obs_a["sensor_data"]["base_camera"]["rgb"].clone()
+    xy_a = _cube_xy(three_rgb)
+    three_rgb.reset(seed=8)
+    assert not torch.equal(_cube_xy(three_rgb), xy_a)
+    obs_b, _ = three_rgb.reset(seed=7)
+    assert torch.equal(obs_b["sensor_data"]["base_camera"]["rgb"], pix_a)
+    assert torch.equal(_cube_xy(three_rgb), xy_a)
+
+
+def _rollout(env, seed, steps=20):
+    env.reset(seed=seed)
+    out = []
+    for action in scripted_push_actions(env)[:steps]:
+        obs, _, _, _, info = env.step(action)
+        out.append((obs.clone(), info["impact_impulse_substeps"].clone(), info["scrape"].clone()))
+    return out
+
+
+def test_same_seed_same_episode_and_impulses(three_state):
+    a = _rollout(three_state, seed=3)
+    b = _rollout(three_state, seed=3)
+    for (oa, ia, sa), (ob, ib, sb) in zip(a, b):
+        assert torch.equal(oa, ob) and torch.equal(ia, ib) and torch.equal(sa, sb)
+    assert sum(i.sum() for _, i, _ in a) > 0.1, "the scripted push never hit a cube"
+
+
+def test_unseeded_resets_follow_the_seed(three_state):
+    three_state.reset(seed=11)
+    three_state.reset()
+    first = _cube_xy(three_state)
+    three_state.reset(seed=11)
+    three_state.reset()
+    assert torch.equal(_cube_xy(three_state), first)
+
+
+def test_state_dict_round_trip(three_state):
+    env = three_state
+    env.reset(seed=2)
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(5):
+        env.step(torch.rand(4, generator=gen) * 2 - 1)
+    state = env.get_state_dict()
+    qpos = env.agent.robot.get_qpos().clone()
+    poses = [c.pose.raw_pose.clone() for c in env.cubes]
+    for _ in range(5):
+        env.step(torch.rand(4, generator=gen) * 2 - 1)
+    env.set_state_dict(state)
+    assert torch.equal(env.agent.robot.get_qpos(), qpos)
+    for c, p in zip(env.cubes, poses):
+        assert torch.equal(c.pose.raw_pose, p)
+    again = env.get_state_dict()
+    for key in ("actors", "articulations"):
+        for name, value in state[key].items():
+            assert torch.allclose(again[key][name], value), name
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_non_finite_actions_raise_value_error(three_state, bad):
+    three_state.reset(seed=0)
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        three_state.step(torch.tensor([0.0, bad, 0.0, 0.0]))
+
+
+def _place(env, xy, z=CUBE_SIZE / 2):
+    for cube, (x, y) in zip(env.cubes, xy):
+        cube.set_pose(Pose.create_from_pq(p=torch.tensor([[x, y, z]])))
+
+
+def test_reward_success_and_termination(three_state):
+    env = three_state
+    env.reset(seed=0)
+    _, reward, terminated, _, info = env.step(PARK)
+    assert not info["success"].item() and not terminated.item()
+    assert reward.item() == pytest.approx(-1 / 50)
+
+    env.reset(seed=0)
+    _place(env, [(0.0, 0.3), (0.0, -0.3), (0.3, 0.0)])
+    _, reward, terminated, _, info = env.step(PARK)
+    assert info["success"].item() and terminated.item()
+    assert reward.item() == pytest.approx(1 - 1 / 50)
+
+    env.reset(seed=0)  # two out, one just inside the rim: no success
+    _place(env, [(0.0, 0.3), (0.0, -0.3), (CIRCLE_RADIUS - 0.01, 0.0)])
+    _, _, terminated, _, info = env.step(PARK)
+    assert not info["success"].item() and not terminated.item()
+
+
+def test_a_cube_off_the_table_counts_as_out(three_state):
+    env = three_state
+    env.reset(seed=0)
+    _place(env, [(0.0, 0.3), (0.0, -0.3)])
+    # The third cube on the floor, beyond the table's far edge.
+    env.cubes[2].set_pose(Pose.create_from_pq(p=torch.tensor([[0.8, 0.0, -0.75 + CUBE_SIZE / 2]])))
+    _, _, terminated, _, info = env.step(PARK)
+    assert info["success"].item() and terminated.item()
+
+
+def test_rgb_observation_has_no_proprioception_state_mode_has_it(three_rgb, three_state):
+    obs, _ = three_rgb.reset(seed=0)
+    assert obs["agent"] == {} and obs["extra"] == {}
+    rgb = obs["sensor_data"]["base_camera"]["rgb"]
+    assert rgb.shape == (1, 84, 84, 3) and rgb.dtype == torch.uint8
+    state, _ = three_state.reset(seed=0)
+    assert state.shape[-1] > 20  # qpos, qvel, tcp and cube poses
+
+
+@pytest.mark.parametrize("material", list(SINGLE_TASKS))
+def test_frame_is_not_blank_and_shows_the_cube_colour(material):
+    env = make(SINGLE_TASKS[material], obs_mode="rgb")
+    obs, _ = env.reset(seed=0)
+    with_cube = obs["sensor_data"]["base_camera"]["rgb"][0].float()
+    assert with_cube.std() > 10, "blank frame"
+    _place(env, [(0.8, 0.5)], z=-0.5)  # out of view, nothing else moved
+    without = env.get_obs()["sensor_data"]["base_camera"]["rgb"][0].float()
+    mask = (with_cube - without).abs().sum(-1) > 60
+    assert mask.sum() >= 4, "the cube is not visible"
+    mean = with_cube[mask].mean(0)  # RGB of the cube's pixels
+    r, g, b = mean.tolist()
+    if material == "wood":  # brown
+        assert r > g > b
+    elif material == "metal":  # red
+        assert r > 1.5 * g and r > 1.5 * b
+    else:  # blue
+        assert b > 1.5 * r and b > g
+    env.close()
+
+
+def test_microphone_distance(three_state):
+    env = three_state
+    _, info = env.reset(seed=0)
+    mic = torch.tensor(env.mic_position)
+    expect = torch.linalg.norm(torch.stack([c.pose.p[0] for c in env.cubes]) - mic, dim=-1)
+    assert torch.allclose(info["mic_distance"][0], expect)
+    assert info["material_id"].tolist() == [[0, 1, 2]]
+
+
+@pytest.mark.parametrize("task", ["PushOutThree-v1", *SINGLE_TASKS.values()])
+def test_scripted_push_solves_the_task(task):
+    env = make(task)
+    env.reset(seed=0)
+    for action in scripted_push_actions(env):
+        _, _, terminated, _, info = env.step(action)
+        if terminated.item():
+            break
+    assert info["success"].item()
+    env.close()
