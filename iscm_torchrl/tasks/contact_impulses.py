@@ -71,15 +71,16 @@ class ContactImpulseRecorder:
         self._pairs = pairs
         dev = self.device
         self._pair_cube = torch.tensor([self.cubes.index(p[0]) for p in pairs], device=dev)
-        self._pair_kind = torch.tensor([p[2] - 1 for p in pairs], device=dev)
-        self._pair_other_cube = torch.tensor([p[3] for p in pairs], device=dev)
         self._pair_vel_row = torch.tensor([p[4] for p in pairs], device=dev)
-        is_cube_pair = self._pair_other_cube >= 0
-        # Cube-cube pairs act on both cubes: scatter them a second time onto the other cube.
-        self._scatter_cube = torch.cat([self._pair_cube, self._pair_other_cube[is_cube_pair]])
-        self._scatter_kind = torch.cat([self._pair_kind, self._pair_kind[is_cube_pair]])
-        self._scatter_pair = torch.cat([torch.arange(len(pairs), device=dev),
-                                        torch.nonzero(is_cube_pair).flatten()])
+        # 0/1 matrices that sum pair quantities onto cubes, [P, C], and onto (cube, partner kind),
+        # [P, C * kinds]; a cube-cube pair acts on both of its cubes.
+        self._to_cube = torch.zeros(len(pairs), n_cubes, device=dev)
+        self._to_cube_kind = torch.zeros(len(pairs), n_cubes * _KINDS, device=dev)
+        for p, (a, _, kind, b_cube, _) in enumerate(pairs):
+            for c in (self.cubes.index(a), b_cube):
+                if c >= 0:
+                    self._to_cube[p, c] = 1.0
+                    self._to_cube_kind[p, c * _KINDS + kind - 1] = 1.0
 
         if scene.gpu_sim_enabled:
             # Query order: pair-major, sub-scene-minor, so the result reshapes to [P, N, 3].
@@ -115,9 +116,10 @@ class ContactImpulseRecorder:
         """Forget the contact history of the sub-scenes ``env_idx`` (their cubes were teleported)."""
         self._prev_magnitude[env_idx] = 0.0
         self._fresh[env_idx] = True
-        self.impact_impulse[env_idx] = 0.0
-        self.impact_partner[env_idx] = PARTNER_NONE
-        self.scrape[env_idx] = 0.0
+        # Out of place: tensors handed out with earlier steps keep their values.
+        self.impact_impulse = self.impact_impulse.index_fill(0, env_idx, 0.0)
+        self.impact_partner = self.impact_partner.index_fill(0, env_idx, PARTNER_NONE)
+        self.scrape = self.scrape.index_fill(0, env_idx, 0.0)
 
     def begin_step(self) -> None:
         """Start a control step: the next substep recorded goes into slot 0."""
@@ -147,8 +149,7 @@ class ContactImpulseRecorder:
                 if hit is None:
                     continue
                 p, sign = hit
-                for point in contact.points:
-                    imp[p] += point.impulse
+                imp[p] += sum(point.impulse for point in contact.points)
                 # v(a) - v(b), with a the pair's cube; the sign says which body a is.
                 v0 = b0.linear_velocity if hasattr(b0, "linear_velocity") else 0.0
                 v1 = b1.linear_velocity if hasattr(b1, "linear_velocity") else 0.0
@@ -156,30 +157,28 @@ class ContactImpulseRecorder:
         self._substep = k + 1
 
     def finish_step(self) -> None:
-        """Reduce the step's substeps to ``impact_impulse``, ``impact_partner`` and ``scrape``."""
-        imp = self._raw_impulse.transpose(0, 1)  # [N, S, P, 3]
-        magnitude = imp.norm(dim=-1)  # [N, S, P]
-        normal = imp / magnitude.clamp_min(1e-12).unsqueeze(-1)
-        v_rel = self._raw_v_rel.transpose(0, 1)
-        v_tan = v_rel - (v_rel * normal).sum(-1, keepdim=True) * normal
-        scrape_pair = v_tan.norm(dim=-1) * magnitude / self.dt  # [N, S, P]
+        """Reduce the step's substeps to ``impact_impulse``, ``impact_partner`` and ``scrape``.
 
-        n, s, n_cubes = self.num_envs, self.substeps, len(self.cubes)
-        flat = self._scatter_cube * _KINDS + self._scatter_kind
-        per_kind = torch.zeros(n, s, n_cubes * _KINDS, device=self.device)
-        per_kind.index_add_(2, flat, magnitude[..., self._scatter_pair])
-        per_kind = per_kind.view(n, s, n_cubes, _KINDS)
-        scrape = torch.zeros(n, s, n_cubes, device=self.device)
-        scrape.index_add_(2, self._scatter_cube, scrape_pair[..., self._scatter_pair])
+        The results are new tensors every step, [N, C, S], so earlier steps' values are never
+        overwritten.
+        """
+        imp, v = self._raw_impulse, self._raw_v_rel  # [S, N, P, 3]
+        s, n, n_cubes = self.substeps, self.num_envs, len(self.cubes)
+        mag = torch.linalg.vector_norm(imp, dim=-1)  # [S, N, P], N*s
+        # Relative speed tangential to the impulse: |v|^2 - (v . J)^2 / |J|^2.
+        v_dot_j = (v * imp).sum(-1)
+        v_tan = ((v * v).sum(-1) - v_dot_j.square() / mag.square().clamp_min(1e-24)).clamp_min(0.0).sqrt()
+        scrape = (v_tan * mag / self.dt) @ self._to_cube  # [S, N, C], W
+        per_kind = (mag @ self._to_cube_kind).view(s, n, n_cubes, _KINDS)
 
-        prev = torch.cat([self._prev_magnitude[:, None], per_kind[:, :-1]], dim=1)
-        rise = (per_kind - prev).clamp_min(0.0)  # [N, S, C, kinds]
-        rise[:, 0].masked_fill_(self._fresh[:, None, None], 0.0)
+        prev = torch.cat([self._prev_magnitude[None], per_kind[:-1]])
+        rise = (per_kind - prev).clamp_min(0.0)  # [S, N, C, kinds]
+        rise[0].masked_fill_(self._fresh[:, None, None], 0.0)
         rise.masked_fill_(rise < self.min_impulse, 0.0)
         self._fresh.zero_()
-        self._prev_magnitude = per_kind[:, -1]
-        impact = rise.sum(-1)  # [N, S, C]
+        self._prev_magnitude = per_kind[-1]
+        impact = rise.sum(-1)  # [S, N, C]
         partner = torch.where(impact > 0, rise.argmax(-1) + 1, PARTNER_NONE)
-        self.impact_impulse = impact.transpose(1, 2).contiguous()
-        self.impact_partner = partner.transpose(1, 2).contiguous()
-        self.scrape = scrape.transpose(1, 2).contiguous()
+        self.impact_impulse = impact.permute(1, 2, 0).contiguous()
+        self.impact_partner = partner.permute(1, 2, 0).contiguous()
+        self.scrape = scrape.permute(1, 2, 0).contiguous()

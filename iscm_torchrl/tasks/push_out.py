@@ -191,9 +191,9 @@ class PushOutEnv(BaseEnv):
         return dict(
             success=outside.all(dim=-1),
             impact_impulse=rec.impact_impulse.sum(-1),
-            impact_impulse_substeps=rec.impact_impulse.clone(),
-            impact_partner=rec.impact_partner.clone(),
-            scrape=rec.scrape.clone(),
+            impact_impulse_substeps=rec.impact_impulse,
+            impact_partner=rec.impact_partner,
+            scrape=rec.scrape,
             material_id=self._material_ids.expand(self.num_envs, -1),
             mic_distance=torch.linalg.norm(pos - self._mic, dim=-1),
         )

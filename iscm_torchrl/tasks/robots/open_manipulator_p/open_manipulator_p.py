@@ -49,8 +49,9 @@ class PDEEAbsPosController(PDEEPosController):
     config: "PDEEAbsPosControllerConfig"
 
     def compute_target_pose(self, prev_ee_pose_at_base: Pose, action: torch.Tensor) -> Pose:
-        q = torch.tensor(self.config.target_quat, dtype=action.dtype, device=action.device)
-        return Pose.create_from_pq(p=action, q=q.expand(action.shape[0], 4))
+        if getattr(self, "_target_quat", None) is None:
+            self._target_quat = torch.tensor(self.config.target_quat, dtype=action.dtype, device=action.device)
+        return Pose.create_from_pq(p=action, q=self._target_quat.expand(action.shape[0], 4))
 
     def set_action(self, action: torch.Tensor) -> None:
         """Solve IK for the absolute target ``action`` [N, 3] (normalised) and set joint drive targets.

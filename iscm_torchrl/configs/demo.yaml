@@ -1,0 +1,15 @@
+# python -m iscm_torchrl.demo task=push_out_three seed=0
+defaults:
+  - task: push_out_three
+  - _self_
+
+seed: 0
+# Where the frame strip goes (PNG); empty for none.
+frames_png: demo_frames.png
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false
