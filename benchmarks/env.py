@@ -2,7 +2,7 @@
 
 Usage: ``python benchmarks/env.py [--steps 300] [--repeats 3] [--gpu-envs 256]``
 
-All rows are measured in the same run, one env on the CPU (physx_cpu), uniform random actions;
+All rows are measured in the same run, one env on the CPU (physx_cpu), uniform random actions in [-1, 1] drawn before timing;
 each row is the median over ``--repeats`` timed runs of ``--steps`` steps after 20 warm-up steps
 (resets included where an episode ends). With CUDA, a physx_cuda row with ``--gpu-envs`` envs is
 added. Prints a markdown table.
@@ -24,18 +24,20 @@ from iscm_torchrl.envs import make_env
 
 def _time_gym(env, steps: int) -> float:
     env.reset(seed=0)
-    space = env.unwrapped.action_space
     n = env.unwrapped.num_envs
+    # Uniform random actions drawn before timing, so that the sampler is not timed.
+    space = env.unwrapped.single_action_space
+    actions = torch.rand(steps + 20, n, *space.shape) * 2 - 1
 
-    def run(k):
-        for _ in range(k):
-            _, _, term, trunc, _ = env.step(torch.as_tensor(space.sample()))
+    def run(first, k):
+        for i in range(first, first + k):
+            _, _, term, trunc, _ = env.step(actions[i])
             if n == 1 and (bool(term) or bool(trunc)):
                 env.reset()
 
-    run(20)
+    run(0, 20)
     t = time.perf_counter()
-    run(steps)
+    run(20, steps)
     return steps * n / (time.perf_counter() - t)
 
 

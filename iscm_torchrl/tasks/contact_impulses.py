@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import numpy as np
 import torch
 
 from mani_skill.envs.scene import ManiSkillScene
@@ -69,23 +70,30 @@ class ContactImpulseRecorder:
             pairs += [(cube, link, PARTNER_ROBOT, -1, n_cubes + j) for j, link in enumerate(self.robot_links)]
             pairs += [(cube, other, PARTNER_CUBE, j, j) for j, other in enumerate(self.cubes) if j > i]
         self._pairs = pairs
-        dev = self.device
-        self._pair_cube = torch.tensor([self.cubes.index(p[0]) for p in pairs], device=dev)
-        self._pair_vel_row = torch.tensor([p[4] for p in pairs], device=dev)
+        n_pairs = len(pairs)
+        gpu = scene.gpu_sim_enabled
+        # CPU: the per-substep data is filled by Python from get_contacts(), so it lives in numpy
+        # arrays and is reduced by numpy (a few microseconds per operation, where torch takes ten
+        # times that on such small arrays); GPU: torch on the sim device. _reduce() serves both.
+        zeros = (lambda *shape: torch.zeros(shape, device=self.device)) if gpu else \
+            (lambda *shape: np.zeros(shape, dtype=np.float32))
+
         # 0/1 matrices that sum pair quantities onto cubes, [P, C], and onto (cube, partner kind),
         # [P, C * kinds]; a cube-cube pair acts on both of its cubes.
-        self._to_cube = torch.zeros(len(pairs), n_cubes, device=dev)
-        self._to_cube_kind = torch.zeros(len(pairs), n_cubes * _KINDS, device=dev)
+        self._to_cube = zeros(n_pairs, n_cubes)
+        self._to_cube_kind = zeros(n_pairs, n_cubes * _KINDS)
         for p, (a, _, kind, b_cube, _) in enumerate(pairs):
             for c in (self.cubes.index(a), b_cube):
                 if c >= 0:
                     self._to_cube[p, c] = 1.0
                     self._to_cube_kind[p, c * _KINDS + kind - 1] = 1.0
 
-        if scene.gpu_sim_enabled:
+        if gpu:
             # Query order: pair-major, sub-scene-minor, so the result reshapes to [P, N, 3].
             body_pairs = [(a._bodies[n], b._bodies[n]) for a, b, *_ in pairs for n in range(self.num_envs)]
             self._gpu_query = scene.px.gpu_create_contact_pair_impulse_query(body_pairs)
+            self._pair_cube = torch.tensor([self.cubes.index(p[0]) for p in pairs], device=self.device)
+            self._pair_vel_row = torch.tensor([p[4] for p in pairs], device=self.device)
         else:
             # One env: contacts are matched to pairs by entity, and both bodies' velocities are read
             # from the contact itself (static bodies have none).
@@ -95,54 +103,54 @@ class ContactImpulseRecorder:
                 self._cpu_pair_index[(ea, eb)] = (p, 1.0)
                 self._cpu_pair_index[(eb, ea)] = (p, -1.0)
 
-        # Raw per-substep data, reduced once per control step by finish_step().
-        self._raw_impulse = torch.zeros(substeps, self.num_envs, len(pairs), 3, device=dev)
-        self._raw_v_rel = torch.zeros(substeps, self.num_envs, len(pairs), 3, device=dev)
-        if not scene.gpu_sim_enabled:
-            self._np_impulse = self._raw_impulse.numpy()
-            self._np_v_rel = self._raw_v_rel.numpy()
-
-        shape = (self.num_envs, n_cubes, substeps)
-        self.impact_impulse = torch.zeros(shape, device=dev)
-        self.impact_partner = torch.zeros(shape, dtype=torch.long, device=dev)
-        self.scrape = torch.zeros(shape, device=dev)
-        self._prev_magnitude = torch.zeros(self.num_envs, n_cubes, _KINDS, device=dev)
+        # Raw pair impulses (N*s) and relative velocities (m/s) per substep, [N, 1 + S, P, 3];
+        # slot 0 holds the previous step's last substep, the contact history of the first rise.
+        self._raw_impulse = zeros(self.num_envs, 1 + substeps, n_pairs, 3)
+        self._raw_v_rel = zeros(self.num_envs, 1 + substeps, n_pairs, 3)
         # Sub-scenes just reset: their first substep sets the contact history and is no impact
         # (cubes are placed at rest, so the first resting impulse is not a rise).
-        self._fresh = torch.ones(self.num_envs, dtype=torch.bool, device=dev)
+        self._fresh = zeros(self.num_envs) > 0
+        self._fresh[:] = True
+        shape = (self.num_envs, n_cubes, substeps)
+        self.impact_impulse = torch.zeros(shape, device=self.device)
+        self.impact_partner = torch.zeros(shape, dtype=torch.long, device=self.device)
+        self.scrape = torch.zeros(shape, device=self.device)
         self._substep = 0
 
     def reset(self, env_idx: torch.Tensor) -> None:
         """Forget the contact history of the sub-scenes ``env_idx`` (their cubes were teleported)."""
-        self._prev_magnitude[env_idx] = 0.0
-        self._fresh[env_idx] = True
+        idx = env_idx if self.scene.gpu_sim_enabled else env_idx.cpu().numpy()
+        self._raw_impulse[idx] = 0.0
+        self._raw_v_rel[idx] = 0.0
+        self._fresh[idx] = True
         # Out of place: tensors handed out with earlier steps keep their values.
         self.impact_impulse = self.impact_impulse.index_fill(0, env_idx, 0.0)
         self.impact_partner = self.impact_partner.index_fill(0, env_idx, PARTNER_NONE)
         self.scrape = self.scrape.index_fill(0, env_idx, 0.0)
 
     def begin_step(self) -> None:
-        """Start a control step: the next substep recorded goes into slot 0."""
-        self._raw_impulse.zero_()
-        self._raw_v_rel.zero_()
+        """Start a control step: the next substep recorded goes into slot 1."""
+        self._raw_impulse[:, 0] = self._raw_impulse[:, -1]
+        self._raw_impulse[:, 1:] = 0.0
+        self._raw_v_rel[:, 1:] = 0.0
         self._substep = 0
 
     def record_substep(self) -> None:
         """Store the last substep's pair impulses and relative velocities (call after each substep)."""
-        k = self._substep
-        if k >= self.substeps:
+        k = self._substep + 1
+        if k > self.substeps:
             raise RuntimeError(f"more than {self.substeps} substeps recorded in one control step; "
                                "call begin_step() before each control step")
         if self.scene.gpu_sim_enabled:
             self.scene.px.gpu_query_contact_pair_impulses(self._gpu_query)
             imp = self._gpu_query.cuda_impulses.torch().reshape(len(self._pairs), self.num_envs, 3)
-            self._raw_impulse[k] = imp.transpose(0, 1)
+            self._raw_impulse[:, k] = imp.transpose(0, 1)
             self.scene._gpu_fetch_all()
             vel = torch.stack([c.linear_velocity for c in self.cubes] + [l.linear_velocity for l in self.robot_links]
                               + [torch.zeros(self.num_envs, 3, device=self.device)], dim=1)
-            self._raw_v_rel[k] = vel[:, self._pair_cube] - vel[:, self._pair_vel_row]
+            self._raw_v_rel[:, k] = vel[:, self._pair_cube] - vel[:, self._pair_vel_row]
         else:
-            imp, v_rel, index = self._np_impulse[k, 0], self._np_v_rel[k, 0], self._cpu_pair_index
+            imp, v_rel, index = self._raw_impulse[0, k], self._raw_v_rel[0, k], self._cpu_pair_index
             for contact in self.scene.px.get_contacts():
                 b0, b1 = contact.bodies
                 hit = index.get((b0.entity, b1.entity))
@@ -154,7 +162,7 @@ class ContactImpulseRecorder:
                 v0 = b0.linear_velocity if hasattr(b0, "linear_velocity") else 0.0
                 v1 = b1.linear_velocity if hasattr(b1, "linear_velocity") else 0.0
                 v_rel[p] = sign * (v0 - v1)
-        self._substep = k + 1
+        self._substep = k
 
     def finish_step(self) -> None:
         """Reduce the step's substeps to ``impact_impulse``, ``impact_partner`` and ``scrape``.
@@ -162,23 +170,32 @@ class ContactImpulseRecorder:
         The results are new tensors every step, [N, C, S], so earlier steps' values are never
         overwritten.
         """
-        imp, v = self._raw_impulse, self._raw_v_rel  # [S, N, P, 3]
-        s, n, n_cubes = self.substeps, self.num_envs, len(self.cubes)
-        mag = torch.linalg.vector_norm(imp, dim=-1)  # [S, N, P], N*s
-        # Relative speed tangential to the impulse: |v|^2 - (v . J)^2 / |J|^2.
-        v_dot_j = (v * imp).sum(-1)
-        v_tan = ((v * v).sum(-1) - v_dot_j.square() / mag.square().clamp_min(1e-24)).clamp_min(0.0).sqrt()
-        scrape = (v_tan * mag / self.dt) @ self._to_cube  # [S, N, C], W
-        per_kind = (mag @ self._to_cube_kind).view(s, n, n_cubes, _KINDS)
+        impact, partner, scrape = _reduce(self._raw_impulse, self._raw_v_rel, self._fresh, self._to_cube,
+                                          self._to_cube_kind, self.min_impulse, self.dt)
+        self._fresh[:] = False
+        as_torch = (lambda x: x) if self.scene.gpu_sim_enabled else torch.from_numpy
+        self.impact_impulse = as_torch(impact).to(self.device)
+        self.impact_partner = as_torch(partner).to(device=self.device, dtype=torch.long)
+        self.scrape = as_torch(scrape).to(self.device)
 
-        prev = torch.cat([self._prev_magnitude[None], per_kind[:-1]])
-        rise = (per_kind - prev).clamp_min(0.0)  # [S, N, C, kinds]
-        rise[0].masked_fill_(self._fresh[:, None, None], 0.0)
-        rise.masked_fill_(rise < self.min_impulse, 0.0)
-        self._fresh.zero_()
-        self._prev_magnitude = per_kind[-1]
-        impact = rise.sum(-1)  # [S, N, C]
-        partner = torch.where(impact > 0, rise.argmax(-1) + 1, PARTNER_NONE)
-        self.impact_impulse = impact.permute(1, 2, 0).contiguous()
-        self.impact_partner = partner.permute(1, 2, 0).contiguous()
-        self.scrape = scrape.permute(1, 2, 0).contiguous()
+
+def _reduce(imp, v, fresh, to_cube, to_cube_kind, min_impulse: float, dt: float):
+    """Per-cube impact impulse, partner and scrape, each [N, C, S], from pair data [N, 1 + S, P, 3].
+
+    Written with operators and methods that numpy arrays and torch tensors share, so one code
+    serves the CPU (numpy) and the GPU (torch).
+    """
+    n, s1, _, _ = imp.shape
+    mag = ((imp * imp).sum(-1)) ** 0.5  # [N, 1 + S, P], N*s
+    # Relative speed tangential to the impulse: |v|^2 - (v . J)^2 / |J|^2 (substeps 1..S).
+    v_dot_j = (v[:, 1:] * imp[:, 1:]).sum(-1)
+    mag2 = (mag[:, 1:] * mag[:, 1:]).clip(min=1e-24)
+    v_tan = ((v[:, 1:] * v[:, 1:]).sum(-1) - v_dot_j * v_dot_j / mag2).clip(min=0.0) ** 0.5
+    scrape = (v_tan * mag[:, 1:] / dt) @ to_cube  # [N, S, C], W
+    per_kind = (mag @ to_cube_kind).reshape(n, s1, -1, _KINDS)  # [N, 1 + S, C, kinds]
+    rise = (per_kind[:, 1:] - per_kind[:, :-1]).clip(min=0.0)  # [N, S, C, kinds]
+    rise[:, 0] *= ~fresh[:, None, None]
+    rise = rise * (rise >= min_impulse)
+    impact = rise.sum(-1)  # [N, S, C]
+    partner = (impact > 0) * (rise.argmax(-1) + 1)
+    return impact.swapaxes(1, 2), partner.swapaxes(1, 2), scrape.swapaxes(1, 2)
