@@ -38,7 +38,7 @@ def main(cfg: DictConfig) -> None:
     print("step  " + "  ".join(f"{n:>24s}" for n in names) + "   (impact N*s / partner / scrape W)")
     frames = [td["pixels"][0]]
     t0 = time.perf_counter()
-    for step, action in enumerate(scripted_push_actions(env.base_env)):
+    for step, action in enumerate(scripted_push_actions(env.maniskill_env)):
         td = env.step(td.set("action", action))["next"]
         frames.append(td["pixels"][0])
         imp = td["impact_impulse"][0]  # [C, S]

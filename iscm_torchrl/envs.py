@@ -30,10 +30,11 @@ import gymnasium as gym
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.envs import CatFrames, Compose, EnvBase, TransformedEnv
 
 import iscm_torchrl.tasks  # noqa: F401  (registers the PushOut tasks and the robot)
 from iscm_torchrl.tasks import TASKS
+from iscm_torchrl.transforms import IMPULSE_KEYS, sound_transforms
 
 __all__ = ["ManiSkillWrapper", "make_env", "resolve_task", "INFO_KEYS"]
 
@@ -95,7 +96,7 @@ class ManiSkillWrapper(EnvBase):
         self._make_specs(obs, info)
 
     @property
-    def base_env(self):
+    def maniskill_env(self):
         """The ManiSkill ``BaseEnv`` (for ``get_state_dict``, the cubes, the scene...)."""
         return self._env
 
@@ -178,22 +179,32 @@ class ManiSkillWrapper(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
 
-def make_env(task: str, *, num_envs: int = 1, device: str | torch.device | None = None, seed: int = 0,
-             **maniskill_kwargs: Any) -> EnvBase:
+def make_env(task: str, *, num_envs: int = 1, device: str | torch.device | None = None, sound: bool = True,
+             frame_stack: int = 3, seed: int = 0, **maniskill_kwargs: Any) -> EnvBase:
     """A TorchRL env for a hydra task name (``push_out_three``) or any ManiSkill env id.
+
+    The ManiSkill env is wrapped by :class:`ManiSkillWrapper`; with ``sound`` the transforms
+    :func:`~iscm_torchrl.transforms.sound_transforms` add ``audio`` [N, T], ``spectrogram``
+    [N, 1, 32, 32] and ``sound_event`` [N, 1]; then ``CatFrames`` stacks ``frame_stack`` steps:
+    ``pixels`` [N, 3 * k, H, W], ``spectrogram`` [N, k, 32, 32], ``sound_event`` [N, k].
 
     Args:
         task: hydra task name (see :data:`iscm_torchrl.tasks.TASKS`) or ManiSkill env id.
         num_envs: parallel sub-scenes; more than one needs the GPU simulator (CUDA).
         device: ``"cpu"`` (``physx_cpu``) or ``"cuda"`` (``physx_cuda``); default: CUDA when
             ``num_envs > 1``, else CPU.
-        seed: seed of the first reset.
+        sound: add the sound transforms (pre-training); ``False`` for fine-tuning. A stock task
+            needs its impulses attached first (:func:`iscm_torchrl.tasks.attach_contact_impulses`).
+        frame_stack: steps stacked by ``CatFrames`` (1: none).
+        seed: seed of the first reset and of the audio noise.
         **maniskill_kwargs: passed to ``gym.make`` (``control_mode``, ``obs_mode``,
             ``sim_backend``, ``sensor_configs``, ``reward_mode``...).
     """
     env_id = resolve_task(task)
     if num_envs < 1:
         raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+    if frame_stack < 1:
+        raise ValueError(f"frame_stack must be at least 1, got {frame_stack}")
     device = torch.device(device) if device is not None else torch.device("cuda" if num_envs > 1 else "cpu")
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"device {device} asked for but CUDA is not available; use device='cpu' with num_envs=1")
@@ -205,6 +216,20 @@ def make_env(task: str, *, num_envs: int = 1, device: str | torch.device | None 
     if env_id not in TASKS.values():
         # Stock tasks: the paper's 84x84 frames unless asked otherwise.
         maniskill_kwargs.setdefault("sensor_configs", dict(width=84, height=84))
-    env = ManiSkillWrapper(gym.make(env_id, num_envs=num_envs, **maniskill_kwargs))
-    env.set_seed(seed)
-    return env
+    base = ManiSkillWrapper(gym.make(env_id, num_envs=num_envs, **maniskill_kwargs))
+    base.set_seed(seed)
+    transforms = []
+    if sound:
+        missing = [k for k in IMPULSE_KEYS if k not in base.observation_spec.keys()]
+        if missing:
+            raise ValueError(f"{env_id} gives no contact impulses ({', '.join(missing)} missing): use sound=False, "
+                             "or attach them with iscm_torchrl.tasks.attach_contact_impulses and compose "
+                             "iscm_torchrl.transforms.sound_transforms yourself")
+        transforms += sound_transforms(control_freq=base.maniskill_env.control_freq, seed=seed)
+    if frame_stack > 1:
+        images = (["pixels"] if "pixels" in base.observation_spec.keys() else []) + (["spectrogram"] if sound else [])
+        if images:
+            transforms.append(CatFrames(frame_stack, dim=-3, in_keys=images))
+        if sound:
+            transforms.append(CatFrames(frame_stack, dim=-1, in_keys=["sound_event"]))
+    return TransformedEnv(base, Compose(*transforms))

@@ -6,9 +6,17 @@ two touching bodies by their average, so a cube of restitution ``e_c`` dropped o
 (``e_t``) bounces with ``(e_c + e_t) / 2``; :func:`pair_restitution` says so in one place.
 
 Acoustic constants: ``loss_factor`` (eta, dimensionless) sets the decay of every mode,
-``d = pi * f * eta`` in 1/s, and ``wave_speed`` (m/s, sqrt(E/rho)) sets the mode frequencies of a
-body of a given size. Values are typical handbook values (see ``shared/REFERENCE.md``): metal
-(steel) rings longest, then ceramic (porcelain), then wood.
+``d = pi * f * eta`` in 1/s; ``wave_speed`` (m/s, sqrt(E/rho)) and the body's size L set the mode
+frequencies, ``f_k = mode_ratios[k] * wave_speed / (2 L) * AUDIBLE_SCALE``; ``mode_gains`` weight
+the modes. Loss factors and wave speeds are typical handbook values (see ``shared/REFERENCE.md``):
+metal (steel) rings longest, then ceramic (porcelain), then wood. The mode ratios are those of a
+free-free bar (1, 2.76, 5.40, 8.93), an inharmonic series typical of struck solids.
+
+``AUDIBLE_SCALE`` (1/32) is a modelling choice, said plainly: the true lowest modes of a solid
+4.5 cm cube, c / 2L, lie at 44-60 kHz, above any microphone's band; what one hears of such a cube
+is a click in the low kHz. The scale keeps the physics that matters for the agent (frequency
+ordered by stiffness over density and inversely by size, decay by loss factor) and places a 4.5 cm
+cube's fundamental at 1.4-1.9 kHz.
 
 Material ids are the row indices of :data:`MATERIALS` in its fixed order; ``material_id`` keys in
 the env and the audio index this table.
@@ -18,7 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Material", "MATERIALS", "MATERIAL_NAMES", "CUBE_MATERIALS", "material_id", "get_material", "pair_restitution"]
+__all__ = ["AUDIBLE_SCALE", "Material", "MATERIALS", "MATERIAL_NAMES", "CUBE_MATERIALS", "material_id", "get_material", "pair_restitution"]
 
 
 @dataclass(frozen=True)
@@ -33,7 +41,16 @@ class Material:
     color: tuple[float, float, float, float]  # linear RGBA in [0, 1]
     loss_factor: float  # eta: modal decay d = pi * f * eta (1/s)
     wave_speed: float  # m/s, sqrt(Young's modulus / density)
+    mode_ratios: tuple[float, ...] = (1.0, 2.756, 5.404, 8.933)  # f_k / f_1
+    mode_gains: tuple[float, ...] = (1.0, 0.5, 0.3, 0.15)  # relative amplitude of each mode
 
+    def mode_frequencies(self, size: float) -> tuple[float, ...]:
+        """Mode frequencies (Hz) of a body of this material and size ``size`` (m)."""
+        f1 = self.wave_speed / (2.0 * size) * AUDIBLE_SCALE
+        return tuple(r * f1 for r in self.mode_ratios)
+
+
+AUDIBLE_SCALE = 1.0 / 32.0
 
 # Cube materials: densities are real (wood ~700, porcelain ~2,400, steel ~7,850); friction and
 # restitution follow the paper's environment (static 0.45 / dynamic 0.4; bounciness wood 0.48,

@@ -12,15 +12,36 @@ from iscm_torchrl.tasks import CUBE_SIZE, TASKS
 
 @pytest.fixture(scope="module")
 def env():
-    e = make_env("push_out_three", seed=0)
+    e = make_env("push_out_three", seed=0, sound=False, frame_stack=1)
     yield e
     e.close()
 
 
 @pytest.mark.parametrize("task", [*TASKS, "PushCube-v1"])
 def test_check_env_specs(task):
-    e = make_env(task)
+    e = make_env(task, sound=task in TASKS)  # the default: sound and 3 stacked frames
     check_env_specs(e)
+    e.close()
+
+
+def test_default_env_has_sound_and_stacked_frames():
+    e = make_env("push_out_three", seed=0)
+    td = e.rollout(4)
+    assert td["next", "pixels"].shape == (1, 4, 9, 84, 84)
+    assert td["next", "spectrogram"].shape == (1, 4, 3, 32, 32)
+    assert td["next", "sound_event"].shape == (1, 4, 3) and td["next", "sound_event"].dtype == torch.bool
+    assert td["next", "audio"].shape == (1, 4, 800)
+    # The newest frame is the last of the stack and equals the camera's frame.
+    rgb = e.maniskill_env.get_obs()["sensor_data"]["base_camera"]["rgb"].permute(0, 3, 1, 2)
+    assert torch.equal(td["next", "pixels"][:, -1, 6:], rgb)
+    e.close()
+
+
+def test_sound_off_drops_the_sound_keys():
+    e = make_env("push_out_ceramic", sound=False)
+    td = e.reset()
+    assert td["pixels"].shape == (1, 9, 84, 84)
+    assert not {"audio", "spectrogram", "sound_event"} & set(td.keys())
     e.close()
 
 
@@ -41,7 +62,7 @@ def test_keys_shapes_dtypes_and_device(env):
 
 def test_pixels_are_the_camera_frame_channels_first(env):
     td = env.reset()
-    rgb = env.base_env.get_obs()["sensor_data"]["base_camera"]["rgb"]
+    rgb = env.maniskill_env.get_obs()["sensor_data"]["base_camera"]["rgb"]
     assert torch.equal(td["pixels"], rgb.permute(0, 3, 1, 2))
 
 
@@ -68,7 +89,7 @@ def test_truncated_at_50_steps_and_rollout_resets(env):
 def test_success_terminates(env):
     env.set_seed(0)
     td = env.reset()
-    for cube, y in zip(env.base_env.cubes, (0.3, -0.3, 0.35)):
+    for cube, y in zip(env.maniskill_env.cubes, (0.3, -0.3, 0.35)):
         cube.set_pose(Pose.create_from_pq(p=torch.tensor([[0.0, y, CUBE_SIZE / 2]])))
     out = env.step(td.set("action", torch.tensor([[-1.0, 0.0, 1.0, -1.0]])))
     assert out["next", "success"].item() and out["next", "terminated"].item() and out["next", "done"].item()
@@ -92,7 +113,7 @@ def test_bad_arguments_give_clear_errors():
 
 
 def test_state_obs_mode_gives_observation_vector():
-    e = make_env("push_out_wood", obs_mode="state")
+    e = make_env("push_out_wood", obs_mode="state", sound=False)
     td = e.reset()
     assert "pixels" not in td.keys() and td["observation"].ndim == 2
     check_env_specs(e)
@@ -100,7 +121,9 @@ def test_state_obs_mode_gives_observation_vector():
 
 
 def test_stock_pushcube_has_pixels_and_no_impulses():
-    e = make_env("PushCube-v1")
+    with pytest.raises(ValueError, match="PushCube-v1 gives no contact impulses"):
+        make_env("PushCube-v1")
+    e = make_env("PushCube-v1", sound=False, frame_stack=1)
     td = e.rollout(2)
     assert td["next", "pixels"].shape == (1, 2, 3, 84, 84)
     assert "impact_impulse" not in td.keys()

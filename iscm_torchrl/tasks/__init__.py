@@ -1,5 +1,6 @@
 """ManiSkill side: importing this registers the ``open_manipulator_p`` agent and the PushOut tasks."""
 
+from .attach_impulses import attach_contact_impulses
 from .contact_impulses import PARTNER_CUBE, PARTNER_NAMES, PARTNER_NONE, PARTNER_ROBOT, PARTNER_TABLE
 from .push_out import (
     CIRCLE_RADIUS,
@@ -22,7 +23,7 @@ TASKS = {
 }
 
 __all__ = [
-    "TASKS", "PushOutEnv", "PushOutThreeEnv", "PushOutWoodEnv", "PushOutMetalEnv", "PushOutCeramicEnv",
+    "TASKS", "attach_contact_impulses", "PushOutEnv", "PushOutThreeEnv", "PushOutWoodEnv", "PushOutMetalEnv", "PushOutCeramicEnv",
     "OpenManipulatorP", "check_action", "CUBE_SIZE", "CIRCLE_RADIUS",
     "PARTNER_NONE", "PARTNER_TABLE", "PARTNER_ROBOT", "PARTNER_CUBE", "PARTNER_NAMES",
 ]

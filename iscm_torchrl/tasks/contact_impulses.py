@@ -31,6 +31,8 @@ import torch
 from mani_skill.envs.scene import ManiSkillScene
 from mani_skill.utils.structs import Actor, Link
 
+from iscm_torchrl.materials import material_id
+
 PARTNER_NONE, PARTNER_TABLE, PARTNER_ROBOT, PARTNER_CUBE = 0, 1, 2, 3
 PARTNER_NAMES = ("none", "table", "robot", "cube")
 _KINDS = 3  # partner kinds that carry impulses: table, robot, cube
@@ -45,12 +47,15 @@ class ContactImpulseRecorder:
         surfaces: static or kinematic actors counted as :data:`PARTNER_TABLE` (table, floor).
         robot_links: the robot's links, counted as :data:`PARTNER_ROBOT`.
         substeps: physics substeps per control step, S.
+        materials: the cubes' material names (rows of :mod:`iscm_torchrl.materials`).
+        mic_position: microphone position (m, world frame), for ``mic_distance``.
         min_impulse: rises below this (N*s) are solver jitter of resting contacts (measured at
             rest: under 4e-5 N*s) and count as no impact.
     """
 
     def __init__(self, scene: ManiSkillScene, cubes: Sequence[Actor], surfaces: Sequence[Actor],
-                 robot_links: Sequence[Link], substeps: int, min_impulse: float = 1e-4):
+                 robot_links: Sequence[Link], substeps: int, materials: Sequence[str],
+                 mic_position: Sequence[float], min_impulse: float = 1e-4):
         self.scene = scene
         self.cubes = list(cubes)
         self.robot_links = list(robot_links)
@@ -60,6 +65,10 @@ class ContactImpulseRecorder:
         self.dt = scene.px.timestep
         self.min_impulse = min_impulse
         n_cubes = len(self.cubes)
+        if len(materials) != n_cubes:
+            raise ValueError(f"{n_cubes} cubes but {len(materials)} materials given")
+        self.material_id = torch.tensor([material_id(m) for m in materials], device=self.device)
+        self.mic_position = torch.tensor(mic_position, dtype=torch.float32, device=self.device)
 
         # Pairs (a, b): a is always a cube; b is a surface, a robot link or a later cube.
         # Velocity table rows: cubes 0..C-1, links C..C+L-1, a zero row for static surfaces.
@@ -177,6 +186,19 @@ class ContactImpulseRecorder:
         self.impact_impulse = as_torch(impact).to(self.device)
         self.impact_partner = as_torch(partner).to(device=self.device, dtype=torch.long)
         self.scrape = as_torch(scrape).to(self.device)
+
+
+    def info(self) -> dict[str, torch.Tensor]:
+        """The step's impulse entries of ManiSkill's ``info`` (see the module docstring)."""
+        pos = torch.stack([c.pose.p for c in self.cubes], dim=1)  # [N, C, 3]
+        return dict(
+            impact_impulse=self.impact_impulse.sum(-1),
+            impact_impulse_substeps=self.impact_impulse,
+            impact_partner=self.impact_partner,
+            scrape=self.scrape,
+            material_id=self.material_id.expand(self.num_envs, -1),
+            mic_distance=torch.linalg.norm(pos - self.mic_position, dim=-1),
+        )
 
 
 def _reduce(imp, v, fresh, to_cube, to_cube_kind, min_impulse: float, dt: float):

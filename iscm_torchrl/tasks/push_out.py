@@ -38,7 +38,7 @@ from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Actor, Pose
 from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
-from iscm_torchrl.materials import get_material, material_id
+from iscm_torchrl.materials import get_material
 
 from .contact_impulses import ContactImpulseRecorder
 from .robots.open_manipulator_p import OpenManipulatorP
@@ -129,11 +129,9 @@ class PushOutEnv(BaseEnv):
             phys = sapien.physx.PhysxMaterial(m.static_friction, m.dynamic_friction, m.restitution)
             self.cubes.append(self._build_box(f"cube_{i}_{name}", (CUBE_SIZE / 2,) * 3, m.color, phys, "dynamic",
                                               (0.0, 0.3 * i, CUBE_SIZE / 2), density=m.density))
-        self._material_ids = torch.tensor([material_id(n) for n in self.cube_materials], device=self.device)
-        self._mic = torch.tensor(self.mic_position, device=self.device)
         self.impulses = ContactImpulseRecorder(
             self.scene, self.cubes, surfaces=[self.table, self.floor], robot_links=self.agent.robot.links,
-            substeps=self._sim_steps_per_control)
+            substeps=self._sim_steps_per_control, materials=self.cube_materials, mic_position=self.mic_position)
 
     def _build_box(self, name: str, half_size, color, material, body_type: str, p, density: float = 1000.0) -> Actor:
         builder = self.scene.create_actor_builder()
@@ -180,23 +178,11 @@ class PushOutEnv(BaseEnv):
     def _after_control_step(self):
         self.impulses.finish_step()
 
-    def _cube_positions(self) -> torch.Tensor:
-        """Cube centres [N, C, 3] (m)."""
-        return torch.stack([c.pose.p for c in self.cubes], dim=1)
-
     def evaluate(self) -> dict[str, torch.Tensor]:
-        pos = self._cube_positions()
-        outside = torch.linalg.norm(pos[..., :2], dim=-1) > CIRCLE_RADIUS  # circle centre at origin
-        rec = self.impulses
-        return dict(
-            success=outside.all(dim=-1),
-            impact_impulse=rec.impact_impulse.sum(-1),
-            impact_impulse_substeps=rec.impact_impulse,
-            impact_partner=rec.impact_partner,
-            scrape=rec.scrape,
-            material_id=self._material_ids.expand(self.num_envs, -1),
-            mic_distance=torch.linalg.norm(pos - self._mic, dim=-1),
-        )
+        info = self.impulses.info()
+        xy = torch.stack([c.pose.p[:, :2] for c in self.cubes], dim=1)  # [N, C, 2]
+        outside = torch.linalg.norm(xy, dim=-1) > CIRCLE_RADIUS  # circle centre at the origin
+        return dict(success=outside.all(dim=-1), **info)
 
     def _get_obs_agent(self):
         # The paper's agent sees pixels only: no proprioception unless the state is asked for.

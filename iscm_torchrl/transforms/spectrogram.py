@@ -1,0 +1,78 @@
+"""Spectrogram: one step of audio to a 32x32 log-power spectrogram in [-1, 1], -1 at the floor.
+
+The grid comes from the STFT itself, not from a resize: with the default 16 kHz audio and 800
+samples a step (20 Hz control), ``n_fft = 62`` gives 32 frequency bins (0 to 8 kHz, 258 Hz apart)
+and ``hop = 25`` samples (1.56 ms) gives 33 frames with ``center=True`` (zero padding at the step's
+edges), of which the first 32 are kept (the 33rd is centred on the next step's first sample). Hann
+window of 62 samples. Power ``|X|^2`` in dB is mapped linearly to [-1, 1] over
+``[floor + margin_db, floor + margin_db + dynamic_range_db]`` and clipped, where ``floor`` is the
+expected power of the microphone noise (``noise_floor_dbfs``) in one bin. The margin (12 dB)
+puts the noise's power fluctuations below the lower edge, so silence reads exactly -1.
+
+Output ``spectrogram`` float32 [N, 1, F, T] = [N, 1, 32, 32]: row ``f`` is frequency bin ``f``
+(row 0 the lowest), column ``t`` is time within the step.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.data import Bounded, TensorSpec
+from torchrl.envs.transforms import Transform
+
+from .impact_audio import dbfs_to_amplitude
+
+__all__ = ["Spectrogram"]
+
+
+class Spectrogram(Transform):
+    """Log-power STFT of ``audio`` [N, T] into ``spectrogram`` [N, 1, n_fft // 2 + 1, n_frames].
+
+    Args:
+        n_fft: FFT size (and Hann window length), samples.
+        hop: hop between frames, samples.
+        n_frames: frames kept (the first ``n_frames`` of ``1 + T // hop``).
+        noise_floor_dbfs: the microphone noise level (RMS, dBFS) of the audio.
+        margin_db: lower edge of the dB range above the floor's expected bin power.
+        dynamic_range_db: width of the dB range mapped to [-1, 1].
+    """
+
+    def __init__(self, n_fft: int = 62, hop: int = 25, n_frames: int = 32, *, noise_floor_dbfs: float = -60.0,
+                 margin_db: float = 12.0, dynamic_range_db: float = 60.0,
+                 in_keys: Sequence[NestedKey] | None = None, out_keys: Sequence[NestedKey] | None = None):
+        super().__init__(in_keys=["audio"] if in_keys is None else in_keys,
+                         out_keys=["spectrogram"] if out_keys is None else out_keys)
+        self.n_fft, self.hop, self.n_frames = int(n_fft), int(hop), int(n_frames)
+        window = torch.hann_window(self.n_fft)
+        self.register_buffer("_window", window)
+        # Expected |X|^2 of white noise of variance s^2 in one bin: s^2 * sum(w^2).
+        floor_power = dbfs_to_amplitude(noise_floor_dbfs) ** 2 * float(window.square().sum())
+        self.low_db = 10.0 * math.log10(floor_power) + margin_db
+        self.dynamic_range_db = float(dynamic_range_db)
+
+    def _apply_transform(self, audio: torch.Tensor) -> torch.Tensor:
+        batch = audio.shape[:-1]
+        frames = 1 + audio.shape[-1] // self.hop
+        if frames < self.n_frames:
+            raise ValueError(f"Spectrogram: {audio.shape[-1]} samples give {frames} frames with hop {self.hop}; "
+                             f"{self.n_frames} frames asked for")
+        x = torch.stft(audio.reshape(-1, audio.shape[-1]), self.n_fft, hop_length=self.hop,
+                       window=self._window.to(audio.device), center=True, pad_mode="constant",
+                       return_complex=True)[..., : self.n_frames]
+        db = 10.0 * torch.log10(x.real.square() + x.imag.square() + 1e-20)
+        spec = ((db - self.low_db) / self.dynamic_range_db * 2.0 - 1.0).clamp(-1.0, 1.0)
+        return spec.reshape(*batch, 1, *spec.shape[-2:])
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
+        for in_key, out_key in zip(self.in_keys, self.out_keys):
+            ref = observation_spec[in_key]
+            shape = (*ref.shape[:-1], 1, self.n_fft // 2 + 1, self.n_frames)
+            observation_spec[out_key] = Bounded(-1.0, 1.0, shape=shape, dtype=torch.float32, device=ref.device)
+        return observation_spec
