@@ -86,7 +86,7 @@ class ManiSkillWrapper(EnvBase):
         self._next_seed: int | None = None
 
         obs, info = base.reset()
-        self._pixels = isinstance(obs, dict)
+        self._pixels = isinstance(obs, dict) and "sensor_data" in obs
         if self._pixels:
             cams = list(obs["sensor_data"])
             self._camera = camera or cams[0]
@@ -106,6 +106,8 @@ class ManiSkillWrapper(EnvBase):
         if self._pixels:
             shape = self._read_pixels(obs).shape
             obs_spec["pixels"] = Bounded(0, 255, shape=shape, dtype=torch.uint8, device=dev)
+        elif isinstance(obs, dict):
+            raise ValueError("obs_mode gives a dict without camera data; use obs_mode='rgb' or 'state'")
         else:
             obs_spec["observation"] = Unbounded(shape=obs.shape, dtype=torch.float32, device=dev)
         for mk in self._info_keys:

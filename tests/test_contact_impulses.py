@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+
 import pytest
 import torch
 from mani_skill.utils.structs import Pose
@@ -54,11 +56,31 @@ def test_drop_impulse_matches_m_sqrt_2gh_1_plus_e(single, h):
     assert 0 < later.max() < imp[0, first]
 
 
-def test_silence_at_rest(three_state):
-    three_state.reset(seed=0)
-    imp, partner, scrape = _substep_series(three_state, 30)
-    assert imp.abs().max() == 0 and (partner == 0).all()
-    assert scrape.max() < 0.05  # W; the settling cubes creep by less than a few mm/s
+@pytest.mark.parametrize("task", ["PushOutThree-v1", *SINGLE_TASKS.values()])
+def test_silence_at_rest(task):
+    env = make(task)
+    for seed in range(6):
+        env.reset(seed=seed)
+        imp, partner, scrape = _substep_series(env, 30)
+        assert imp.abs().max() == 0 and (partner == 0).all(), seed
+        assert scrape.max() < 0.05  # W; the settling cubes creep by less than a few mm/s
+    env.close()
+
+
+def test_reduce_gives_the_same_on_numpy_and_torch(three_state):
+    """The GPU backend runs the same reduction on torch tensors: check it against numpy."""
+    from iscm_torchrl.tasks.contact_impulses import _reduce
+
+    rec = three_state.impulses
+    gen = np.random.default_rng(0)
+    imp = gen.normal(size=rec._raw_impulse.shape).astype(np.float32) * 0.05
+    v = gen.normal(size=rec._raw_v_rel.shape).astype(np.float32)
+    fresh = np.array([False])
+    args_np = (imp, v, fresh, rec._to_cube, rec._to_cube_kind, rec._min_rise, rec.dt)
+    args_t = tuple(torch.from_numpy(a) if isinstance(a, np.ndarray) else a for a in args_np)
+    for a, b in zip(_reduce(*args_np), _reduce(*args_t)):
+        assert np.allclose(a, b.numpy(), atol=1e-6)
+        assert a.shape == tuple(b.shape)
 
 
 def test_sliding_cube_scrapes_with_speed_times_normal_force(single):

@@ -2,6 +2,7 @@
 defaults:
   - task: push_out_three
   - _self_
+  - override hydra/job_logging: disabled
 
 seed: 0
 # Where the frame strip goes (PNG); empty for none.

@@ -49,13 +49,15 @@ class ContactImpulseRecorder:
         substeps: physics substeps per control step, S.
         materials: the cubes' material names (rows of :mod:`iscm_torchrl.materials`).
         mic_position: microphone position (m, world frame), for ``mic_distance``.
-        min_impulse: rises below this (N*s) are solver jitter of resting contacts (measured at
-            rest: under 4e-5 N*s) and count as no impact.
+        min_impulse, rest_fraction: a rise below ``min_impulse + rest_fraction * m * g * dt``
+            (N*s; m the cube's mass) is solver jitter of a resting contact and counts as no
+            impact. Measured at rest: up to 1.05e-4 N*s on the 715 g metal cube (0.15% of its
+            resting impulse m*g*dt), under 4e-5 N*s on the light cubes.
     """
 
     def __init__(self, scene: ManiSkillScene, cubes: Sequence[Actor], surfaces: Sequence[Actor],
                  robot_links: Sequence[Link], substeps: int, materials: Sequence[str],
-                 mic_position: Sequence[float], min_impulse: float = 1e-4):
+                 mic_position: Sequence[float], min_impulse: float = 1e-4, rest_fraction: float = 0.01):
         self.scene = scene
         self.cubes = list(cubes)
         self.robot_links = list(robot_links)
@@ -63,7 +65,6 @@ class ContactImpulseRecorder:
         self.device = scene.device
         self.substeps = substeps
         self.dt = scene.px.timestep
-        self.min_impulse = min_impulse
         n_cubes = len(self.cubes)
         if len(materials) != n_cubes:
             raise ValueError(f"{n_cubes} cubes but {len(materials)} materials given")
@@ -98,9 +99,8 @@ class ContactImpulseRecorder:
                     self._to_cube_kind[p, c * _KINDS + kind - 1] = 1.0
 
         if gpu:
-            # Query order: pair-major, sub-scene-minor, so the result reshapes to [P, N, 3].
-            body_pairs = [(a._bodies[n], b._bodies[n]) for a, b, *_ in pairs for n in range(self.num_envs)]
-            self._gpu_query = scene.px.gpu_create_contact_pair_impulse_query(body_pairs)
+            # The contact query is created at the first substep, after the GPU scene is initialised.
+            self._gpu_query = None
             self._pair_cube = torch.tensor([self.cubes.index(p[0]) for p in pairs], device=self.device)
             self._pair_vel_row = torch.tensor([p[4] for p in pairs], device=self.device)
         else:
@@ -116,6 +116,12 @@ class ContactImpulseRecorder:
         # slot 0 holds the previous step's last substep, the contact history of the first rise.
         self._raw_impulse = zeros(self.num_envs, 1 + substeps, n_pairs, 3)
         self._raw_v_rel = zeros(self.num_envs, 1 + substeps, n_pairs, 3)
+        # Per-cube jitter threshold [1, 1, C, 1] (N*s), broadcast over envs, substeps, partner kinds.
+        g = float(np.linalg.norm(scene.sim_config.scene_config.gravity))
+        masses = [float(np.mean([b.mass for b in c._bodies])) for c in self.cubes]
+        self._min_rise = zeros(1, 1, n_cubes, 1)
+        for i, m in enumerate(masses):
+            self._min_rise[0, 0, i, 0] = min_impulse + rest_fraction * m * g * self.dt
         # Sub-scenes just reset: their first substep sets the contact history and is no impact
         # (cubes are placed at rest, so the first resting impulse is not a rise).
         self._fresh = zeros(self.num_envs) > 0
@@ -151,10 +157,17 @@ class ContactImpulseRecorder:
             raise RuntimeError(f"more than {self.substeps} substeps recorded in one control step; "
                                "call begin_step() before each control step")
         if self.scene.gpu_sim_enabled:
-            self.scene.px.gpu_query_contact_pair_impulses(self._gpu_query)
+            px = self.scene.px
+            if self._gpu_query is None:
+                # Query order: pair-major, sub-scene-minor, so the result reshapes to [P, N, 3].
+                body_pairs = [(a._bodies[n], b._bodies[n]) for a, b, *_ in self._pairs for n in range(self.num_envs)]
+                self._gpu_query = px.gpu_create_contact_pair_impulse_query(body_pairs)
+            px.gpu_query_contact_pair_impulses(self._gpu_query)
             imp = self._gpu_query.cuda_impulses.torch().reshape(len(self._pairs), self.num_envs, 3)
             self._raw_impulse[:, k] = imp.transpose(0, 1)
-            self.scene._gpu_fetch_all()
+            # Only the velocities are read here (ManiSkill fetches everything after the step).
+            px.gpu_fetch_rigid_dynamic_data()
+            px.gpu_fetch_articulation_link_velocity()
             vel = torch.stack([c.linear_velocity for c in self.cubes] + [l.linear_velocity for l in self.robot_links]
                               + [torch.zeros(self.num_envs, 3, device=self.device)], dim=1)
             self._raw_v_rel[:, k] = vel[:, self._pair_cube] - vel[:, self._pair_vel_row]
@@ -180,7 +193,7 @@ class ContactImpulseRecorder:
         overwritten.
         """
         impact, partner, scrape = _reduce(self._raw_impulse, self._raw_v_rel, self._fresh, self._to_cube,
-                                          self._to_cube_kind, self.min_impulse, self.dt)
+                                          self._to_cube_kind, self._min_rise, self.dt)
         self._fresh[:] = False
         as_torch = (lambda x: x) if self.scene.gpu_sim_enabled else torch.from_numpy
         self.impact_impulse = as_torch(impact).to(self.device)
@@ -201,7 +214,7 @@ class ContactImpulseRecorder:
         )
 
 
-def _reduce(imp, v, fresh, to_cube, to_cube_kind, min_impulse: float, dt: float):
+def _reduce(imp, v, fresh, to_cube, to_cube_kind, min_rise, dt: float):
     """Per-cube impact impulse, partner and scrape, each [N, C, S], from pair data [N, 1 + S, P, 3].
 
     Written with operators and methods that numpy arrays and torch tensors share, so one code
@@ -217,7 +230,7 @@ def _reduce(imp, v, fresh, to_cube, to_cube_kind, min_impulse: float, dt: float)
     per_kind = (mag @ to_cube_kind).reshape(n, s1, -1, _KINDS)  # [N, 1 + S, C, kinds]
     rise = (per_kind[:, 1:] - per_kind[:, :-1]).clip(min=0.0)  # [N, S, C, kinds]
     rise[:, 0] *= ~fresh[:, None, None]
-    rise = rise * (rise >= min_impulse)
+    rise = rise * (rise >= min_rise)
     impact = rise.sum(-1)  # [N, S, C]
     partner = (impact > 0) * (rise.argmax(-1) + 1)
     return impact.swapaxes(1, 2), partner.swapaxes(1, 2), scrape.swapaxes(1, 2)

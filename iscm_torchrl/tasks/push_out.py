@@ -57,7 +57,13 @@ BOUNCE_THRESHOLD = 0.2  # m/s
 
 
 def check_action(action: Any) -> None:
-    """Raise ValueError if ``action`` holds NaN or infinite values (PhysX would turn them into NaN poses)."""
+    """Raise ValueError if ``action`` holds NaN or infinite values (PhysX would turn them into NaN poses).
+
+    Accepts ManiSkill's action forms: an array, or a dict with ``"action"`` (and ``"control_mode"``).
+    On the GPU this reads one flag back from the device.
+    """
+    if isinstance(action, dict):
+        action = action.get("action")
     if action is not None and not torch.isfinite(torch.as_tensor(action)).all():
         raise ValueError("action holds NaN or infinite values; actions must be finite numbers in [-1, 1]")
 
@@ -77,15 +83,12 @@ class PushOutEnv(BaseEnv):
     mic_position = (0.0, 0.05, CAMERA_HEIGHT)  # m, beside the camera
 
     def __init__(self, *args, robot_uids: str = "open_manipulator_p", obs_mode: str = "rgb",
-                 reward_mode: str = "sparse", enhanced_determinism: bool = True, **kwargs):
+                 reward_mode: str = "sparse", **kwargs):
         if not self.cube_material_names:
             raise TypeError(f"{type(self).__name__} sets no cube_material_names; use a registered PushOut task")
         self.cube_materials: list[str] = list(self.cube_material_names)
         self.cubes: list[Actor] = []
-        # enhanced_determinism: unseeded resets draw their layout from the env's own seeded RNG,
-        # not from torch's global one, so a seed fixes every episode that follows.
-        super().__init__(*args, robot_uids=robot_uids, obs_mode=obs_mode, reward_mode=reward_mode,
-                         enhanced_determinism=enhanced_determinism, **kwargs)
+        super().__init__(*args, robot_uids=robot_uids, obs_mode=obs_mode, reward_mode=reward_mode, **kwargs)
 
     @property
     def _default_sim_config(self) -> SimConfig:
@@ -142,18 +145,22 @@ class PushOutEnv(BaseEnv):
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         with torch.device(self.device):
-            b = len(env_idx)
+            b, n_cubes = len(env_idx), len(self.cubes)
             self.agent.reset(torch.as_tensor(self.agent.keyframes["rest"].qpos, dtype=torch.float32))
-            if len(self.cubes) == 1:
-                r = self.single_cube_radius * torch.sqrt(torch.rand(b))
-                phi = 2 * np.pi * torch.rand(b)
-                xy = torch.stack([r * torch.cos(phi), r * torch.sin(phi)], dim=-1)[:, None]
+            # Each sub-scene's own episode RNG: a partial reset draws new layouts for exactly the
+            # reset sub-scenes, and a seed fixes every episode that follows it.
+            rng = self._batched_episode_rng[env_idx.cpu().numpy()]
+            u = torch.from_numpy(rng.uniform(size=(n_cubes, 3))).float().reshape(b, n_cubes, 3)
+            if n_cubes == 1:
+                r = self.single_cube_radius * torch.sqrt(u[..., 0])
+                phi = 2 * np.pi * u[..., 1]
+                xy = torch.stack([r * torch.cos(phi), r * torch.sin(phi)], dim=-1)
             else:
-                ref = torch.tensor(self.three_cube_xy[: len(self.cubes)], dtype=torch.float32)
-                xy = ref[None] + (torch.rand(b, len(self.cubes), 2) * 2 - 1) * self.jitter
+                ref = torch.tensor(self.three_cube_xy[:n_cubes], dtype=torch.float32)
+                xy = ref + (u[..., :2] * 2 - 1) * self.jitter
+            yaw = u[..., 2] * (np.pi / 2)
             for i, cube in enumerate(self.cubes):
-                yaw = torch.rand(b) * (np.pi / 2)
-                q = torch.stack([torch.cos(yaw / 2), torch.zeros(b), torch.zeros(b), torch.sin(yaw / 2)], dim=-1)
+                q = torch.stack([torch.cos(yaw[:, i] / 2), torch.zeros(b), torch.zeros(b), torch.sin(yaw[:, i] / 2)], -1)
                 p = torch.cat([xy[:, i], torch.full((b, 1), CUBE_SIZE / 2)], dim=-1)
                 cube.set_pose(Pose.create_from_pq(p=p, q=q))
                 cube.set_linear_velocity(torch.zeros(b, 3))

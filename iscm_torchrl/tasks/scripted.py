@@ -29,3 +29,17 @@ def scripted_push_actions(env: PushOutEnv) -> list[torch.Tensor]:
             target = torch.stack([p[:, 0], y, torch.full_like(y, z)], dim=-1)
             actions += [env.agent.ee_pos_action(target)] * steps
     return actions
+
+
+def scripted_policy(env: PushOutEnv):
+    """A TorchRL policy (tensordict in, tensordict with ``action`` out) that replays
+    :func:`scripted_push_actions` planned from the current cube positions, then holds the last
+    action. Plan it right after a reset."""
+    actions = scripted_push_actions(env)
+    step = iter(range(len(actions)))
+
+    def policy(td):
+        return td.set("action", actions[min(next(step, len(actions) - 1), len(actions) - 1)])
+
+    policy.num_steps = len(actions)
+    return policy

@@ -1,0 +1,118 @@
+"""Cost of the sound transforms (ImpactAudio, Spectrogram, SoundEvent) per env step.
+
+Usage: ``python benchmarks/audio.py [--steps 300] [--batch 1024]``
+
+Rows, all from one run:
+- the env step itself (PushOutThree-v1, rgb 84x84 + impulses, TorchRL env, no sound): the reference;
+- the three transforms on 1 env, on the impulses of real PushOut steps (a scripted episode, so
+  silent steps and impacts in the proportion the scripted pusher makes them), and on steps that
+  all hold an impact (the worst case);
+- the three transforms on ``--batch`` envs at once (synthetic impulses: an impact in 10% of the
+  (env, cube) pairs each step, scraping in 20%): env-steps/s.
+With CUDA, the batched row is repeated on the GPU with 4,096 envs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import torch
+from tensordict import TensorDict
+
+from iscm_torchrl.envs import make_env
+from iscm_torchrl.tasks.scripted import scripted_policy
+from iscm_torchrl.transforms import IMPULSE_KEYS, sound_transforms
+
+
+def _per_call(fn, repeats: int) -> float:
+    fn()
+    t = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    return (time.perf_counter() - t) / repeats
+
+
+def _transforms_cost(steps: list[TensorDict]) -> float:
+    """Seconds per step of the three transforms over ``steps`` (one env each), in order."""
+    transforms = sound_transforms()
+    t = time.perf_counter()
+    for td in steps:
+        td = td.clone(False)
+        for tr in transforms:
+            td = tr(td)
+    return (time.perf_counter() - t) / len(steps)
+
+
+def _synthetic(n: int, device: str, gen: torch.Generator) -> TensorDict:
+    c, s = 3, 5
+    hit = torch.rand(n, c, s, generator=gen, device=device) < 0.02  # ~10% of (env, cube) pairs a step
+    return TensorDict(dict(
+        impact_impulse=hit * torch.rand(n, c, s, generator=gen, device=device),
+        impact_partner=hit.long(),
+        scrape=(torch.rand(n, c, 1, generator=gen, device=device) < 0.2) * 20.0 * torch.ones(n, c, s, device=device),
+        material_id=torch.arange(c, device=device).expand(n, c),
+        mic_distance=torch.full((n, c), 0.8, device=device)), batch_size=[n])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--batch", type=int, default=1024)
+    args = parser.parse_args()
+
+    env = make_env("push_out_three", sound=False, frame_stack=1, seed=0)
+    steps: list[TensorDict] = []
+    while len(steps) < args.steps:  # scripted episodes, recorded
+        td = env.reset()
+        policy = scripted_policy(env.maniskill_env)
+        steps += list(env.rollout(policy.num_steps, policy, auto_reset=False, tensordict=td)["next"][0]
+                      .select(*IMPULSE_KEYS).unsqueeze(1).unbind(0))
+    actions = iter(torch.rand(args.steps + 1, 1, 4) * 2 - 1)
+
+    def random_policy(td):
+        return td.set("action", next(actions))
+
+    env.reset()
+    t = time.perf_counter()
+    env.rollout(args.steps, random_policy, break_when_any_done=False)
+    env_step = (time.perf_counter() - t) / args.steps
+    env.close()
+
+    steps = steps[: args.steps]
+    loud = [td for td in steps if td["impact_impulse"].any()]
+    episode = _transforms_cost(steps)
+    worst = _transforms_cost((loud * (args.steps // max(len(loud), 1) + 1))[: args.steps])
+
+    rows = [("env step (TorchRL env, rgb 84x84 + impulses)", "cpu x1", env_step, None),
+            (f"sound transforms, scripted episodes ({len(loud)}/{len(steps)} steps with an impact)", "cpu x1",
+             episode, episode / env_step),
+            ("sound transforms, every step an impact", "cpu x1", worst, worst / env_step)]
+    gen = torch.Generator().manual_seed(0)
+    batches = [("cpu", args.batch)] + ([("cuda", 4096)] if torch.cuda.is_available() else [])
+    for device, n in batches:
+        transforms = [tr.to(device) for tr in sound_transforms()]
+        g = gen if device == "cpu" else torch.Generator(device=device).manual_seed(0)
+        data = [_synthetic(n, device, g) for _ in range(8)]
+        i = iter(range(10**9))
+
+        def call():
+            td = data[next(i) % len(data)].clone(False)
+            for tr in transforms:
+                td = tr(td)
+            if device == "cuda":
+                torch.cuda.synchronize()
+
+        rows.append((f"sound transforms, {n} envs batched", f"{device} x{n}", _per_call(call, 20) / n, None))
+
+    print(f"machine: {platform.machine()}, {torch.get_num_threads()} torch threads, torch {torch.__version__}")
+    print("| what | where | time per env step | env-steps/s | share of the env step |")
+    print("|---|---|---:|---:|---:|")
+    for name, where, sec, share in rows:
+        share_s = "" if share is None else f"{100 * share:.1f}%"
+        print(f"| {name} | {where} | {sec * 1e6:,.1f} us | {1 / sec:,.0f} | {share_s} |")
+
+
+if __name__ == "__main__":
+    main()

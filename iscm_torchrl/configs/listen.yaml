@@ -1,0 +1,16 @@
+# python -m iscm_torchrl.listen task=push_out_three seed=0 [policy=random] [out=listen]
+defaults:
+  - task: push_out_three
+  - _self_
+  - override hydra/job_logging: disabled
+
+seed: 0
+policy: scripted  # scripted | random
+out: listen       # writes <out>.wav and <out>.png
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

@@ -1,0 +1,67 @@
+"""Hear and see an episode: its synthesised audio as WAV, its frames beside their spectrograms as PNG.
+
+``python -m iscm_torchrl.listen task=push_out_three seed=0`` runs the scripted pusher (or
+``policy=random``) with sound on and writes ``listen.wav`` (16 kHz, 16-bit mono) and
+``listen.png`` (top row: the 84x84 camera frames; bottom row: each step's 32x32 spectrogram,
+low frequencies at the bottom, upscaled to 84x84).
+"""
+
+from __future__ import annotations
+
+import wave
+
+import hydra
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from iscm_torchrl.envs import make_env
+from iscm_torchrl.tasks.scripted import scripted_policy
+
+
+def write_wav(path: str, audio: torch.Tensor, sample_rate: int) -> None:
+    """Write mono audio [T] in full-scale units as 16-bit PCM (clipped to [-1, 1])."""
+    pcm = (audio.clamp(-1, 1) * 32767).round().to(torch.int16).cpu().numpy()
+    with wave.open(path, "wb") as f:
+        f.setnchannels(1)
+        f.setsampwidth(2)
+        f.setframerate(sample_rate)
+        f.writeframes(pcm.tobytes())
+
+
+def frames_and_spectrograms(pixels: torch.Tensor, spectrograms: torch.Tensor) -> np.ndarray:
+    """An image [2H, T*W, 3] (uint8): frames [T, 3, H, W] over spectrograms [T, 1, F, F] in [-1, 1]."""
+    h, w = pixels.shape[-2:]
+    spec = torch.nn.functional.interpolate(spectrograms.flip(-2), size=(h, w), mode="nearest")
+    spec = ((spec + 1) * 127.5).to(torch.uint8).expand(-1, 3, -1, -1)
+    grid = torch.cat([pixels, spec], dim=-2)  # [T, 3, 2H, W]
+    return grid.permute(2, 0, 3, 1).reshape(2 * h, -1, 3).cpu().numpy()
+
+
+@hydra.main(config_path="configs", config_name="listen", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    import imageio.v2 as imageio
+
+    if cfg.policy not in ("scripted", "random"):
+        raise SystemExit(f"policy must be 'scripted' or 'random', got {cfg.policy!r}")
+    env = make_env(cfg.task.env_id, seed=cfg.seed, frame_stack=1, control_mode=cfg.task.control_mode)
+    audio_tf = env.transform[0]
+    torch.manual_seed(cfg.seed)
+    td = env.reset()
+    if cfg.policy == "scripted":
+        policy = scripted_policy(env.maniskill_env)
+        data = env.rollout(policy.num_steps, policy, auto_reset=False, tensordict=td)
+    else:
+        data = env.rollout(50, auto_reset=False, tensordict=td)
+    data = data["next"][0]
+    audio = data["audio"].reshape(-1)
+    write_wav(f"{cfg.out}.wav", audio, audio_tf.sample_rate)
+    imageio.imwrite(f"{cfg.out}.png", frames_and_spectrograms(data["pixels"], data["spectrogram"]))
+    events = int(data["sound_event"].sum())
+    print(f"{cfg.task.env_id}, seed {cfg.seed}, {cfg.policy}: {data.shape[0]} steps, {events} with sound, "
+          f"peak {audio.abs().max():.3f} FS -> {cfg.out}.wav, {cfg.out}.png")
+    env.close()
+
+
+if __name__ == "__main__":
+    main()
