@@ -3,10 +3,12 @@
 Usage: ``python benchmarks/audio.py [--steps 300] [--batch 1024]``
 
 Rows, all from one run:
-- the env step itself (PushOutThree-v1, rgb 84x84 + impulses, TorchRL env, no sound): the reference;
-- the three transforms on 1 env, on the impulses of real PushOut steps (a scripted episode, so
-  silent steps and impacts in the proportion the scripted pusher makes them), and on steps that
-  all hold an impact (the worst case);
+- the env step itself (PushOutThree-v1, rgb 84x84 + impulses, TorchRL env, no sound), random
+  actions: the reference, as in ``benchmarks/env.py``;
+- the three transforms on 1 env as ``TransformedEnv`` runs them (``Compose._step``), on the
+  impulses of recorded PushOut steps: random-action episodes (mostly silence, as early
+  pre-training), scripted-pusher episodes (an impact or a ring-out in about half the steps), and
+  steps that all hold an impact (the worst case);
 - the three transforms on ``--batch`` envs at once (synthetic impulses: an impact in 10% of the
   (env, cube) pairs each step, scraping in 20%): env-steps/s.
 With CUDA, the batched row is repeated on the GPU with 4,096 envs.
@@ -20,6 +22,7 @@ import time
 
 import torch
 from tensordict import TensorDict
+from torchrl.envs import Compose
 
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.tasks.scripted import scripted_policy
@@ -35,13 +38,16 @@ def _per_call(fn, repeats: int) -> float:
 
 
 def _transforms_cost(steps: list[TensorDict]) -> float:
-    """Seconds per step of the three transforms over ``steps`` (one env each), in order."""
-    transforms = sound_transforms()
+    """Seconds per step of the three transforms over ``steps`` (one env each), as TransformedEnv
+    calls them: ``Compose._step(tensordict, next_tensordict)``."""
+    compose = Compose(*sound_transforms())
+    empty = TensorDict(batch_size=[1])
+    for td in steps[:50]:  # warm-up
+        compose._step(empty, td.clone(False))
+    nexts = [td.clone(False) for td in steps]
     t = time.perf_counter()
-    for td in steps:
-        td = td.clone(False)
-        for tr in transforms:
-            td = tr(td)
+    for td in nexts:
+        compose._step(empty, td)
     return (time.perf_counter() - t) / len(steps)
 
 
@@ -63,12 +69,15 @@ def main() -> None:
     args = parser.parse_args()
 
     env = make_env("push_out_three", sound=False, frame_stack=1, seed=0)
-    steps: list[TensorDict] = []
-    while len(steps) < args.steps:  # scripted episodes, recorded
+
+    def record(td) -> list[TensorDict]:
+        return list(td["next"][0].select(*IMPULSE_KEYS).unsqueeze(1).unbind(0))
+
+    scripted: list[TensorDict] = []
+    while len(scripted) < args.steps:
         td = env.reset()
         policy = scripted_policy(env.maniskill_env)
-        steps += list(env.rollout(policy.num_steps, policy, auto_reset=False, tensordict=td)["next"][0]
-                      .select(*IMPULSE_KEYS).unsqueeze(1).unbind(0))
+        scripted += record(env.rollout(policy.num_steps, policy, auto_reset=False, tensordict=td))
     actions = iter(torch.rand(args.steps + 1, 1, 4) * 2 - 1)
 
     def random_policy(td):
@@ -76,19 +85,19 @@ def main() -> None:
 
     env.reset()
     t = time.perf_counter()
-    env.rollout(args.steps, random_policy, break_when_any_done=False)
+    randomly = record(env.rollout(args.steps, random_policy, break_when_any_done=False))
     env_step = (time.perf_counter() - t) / args.steps
     env.close()
 
-    steps = steps[: args.steps]
-    loud = [td for td in steps if td["impact_impulse"].any()]
-    episode = _transforms_cost(steps)
-    worst = _transforms_cost((loud * (args.steps // max(len(loud), 1) + 1))[: args.steps])
-
-    rows = [("env step (TorchRL env, rgb 84x84 + impulses)", "cpu x1", env_step, None),
-            (f"sound transforms, scripted episodes ({len(loud)}/{len(steps)} steps with an impact)", "cpu x1",
-             episode, episode / env_step),
-            ("sound transforms, every step an impact", "cpu x1", worst, worst / env_step)]
+    rows = [("env step (TorchRL env, rgb 84x84 + impulses), random actions", "cpu x1", env_step, None)]
+    scripted = scripted[: args.steps]
+    loud = [td for td in scripted if td["impact_impulse"].any()]
+    for name, steps in (("random-action episodes", randomly), ("scripted-pusher episodes", scripted),
+                        ("every step an impact", (loud * (args.steps // max(len(loud), 1) + 1))[: args.steps])):
+        hits = sum(bool(td["impact_impulse"].any()) for td in steps)
+        cost = _transforms_cost(steps)
+        rows.append((f"sound transforms, {name} ({hits}/{len(steps)} steps with an impact)", "cpu x1",
+                     cost, cost / env_step))
     gen = torch.Generator().manual_seed(0)
     batches = [("cpu", args.batch)] + ([("cuda", 4096)] if torch.cuda.is_available() else [])
     for device, n in batches:
@@ -97,10 +106,11 @@ def main() -> None:
         data = [_synthetic(n, device, g) for _ in range(8)]
         i = iter(range(10**9))
 
+        compose = Compose(*transforms)
+        empty = TensorDict(batch_size=[n], device=device)
+
         def call():
-            td = data[next(i) % len(data)].clone(False)
-            for tr in transforms:
-                td = tr(td)
+            compose._step(empty, data[next(i) % len(data)].clone(False))
             if device == "cuda":
                 torch.cuda.synchronize()
 

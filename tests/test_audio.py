@@ -160,6 +160,15 @@ def test_spectrogram_grid_is_the_stft_itself():
     assert set(out[0, 0].argmax(0).tolist()) <= {7, 8}
 
 
+def test_spectrogram_equals_torch_stft():
+    spec = Spectrogram()
+    x = torch.randn(3, T, generator=torch.Generator().manual_seed(0)) * 0.05
+    stft = torch.stft(x, 62, hop_length=25, window=torch.hann_window(62), center=True, pad_mode="constant",
+                      return_complex=True)[..., :32]
+    ref = ((10 * torch.log10(stft.abs() ** 2 + 1e-20) - spec.low_db) / spec.dynamic_range_db * 2 - 1).clamp(-1, 1)
+    assert torch.allclose(spec._apply_transform(x)[:, 0], ref, atol=1e-4)
+
+
 def test_sound_event_margin():
     event = SoundEvent(noise_floor_dbfs=-60.0, margin_db=10.0)
     noise = torch.randn(200, T, generator=torch.Generator().manual_seed(0)) * dbfs_to_amplitude(-60.0)
@@ -214,3 +223,28 @@ def three_state_sound():
     env = make_env("push_out_wood", seed=0, obs_mode="state")
     yield env
     env.close()
+
+
+def test_numpy_and_torch_backends_agree():
+    """Small batches run on numpy, large ones on torch (see transforms/_backend.py): same numbers."""
+    from iscm_torchrl.transforms._backend import NUMPY_MAX_BATCH
+
+    n = NUMPY_MAX_BATCH + 4
+    gen = torch.Generator().manual_seed(0)
+    imp = torch.rand(n, 3, S, generator=gen) * (torch.rand(n, 3, S, generator=gen) < 0.3)
+    part = torch.randint(0, 4, (n, 3, S), generator=gen)
+    mat = torch.randint(0, 3, (n, 3), generator=gen)
+    dist = 0.5 + torch.rand(n, 3, generator=gen)
+    zeros = torch.zeros(n, 3, S)
+    batched, single = quiet(), [quiet() for _ in range(n)]
+    for step in range(3):  # an impact, then two steps of ring-out
+        x = imp if step == 0 else zeros
+        big = batched.synthesize(x, part, zeros, mat, dist)
+        small = torch.cat([single[i].synthesize(x[i:i + 1], part[i:i + 1], zeros[i:i + 1], mat[i:i + 1],
+                                                dist[i:i + 1]) for i in range(n)])
+        assert torch.allclose(big, small, atol=1e-5)
+    spec, event = Spectrogram(), SoundEvent()
+    audio = big + 1e-3 * torch.randn(n, T, generator=gen)
+    assert torch.allclose(spec._apply_transform(audio), torch.cat([spec._apply_transform(a[None]) for a in audio]),
+                          atol=1e-4)
+    assert torch.equal(event._apply_transform(audio), torch.cat([event._apply_transform(a[None]) for a in audio]))

@@ -36,12 +36,15 @@ from torchrl.envs.transforms.utils import _get_reset
 
 from iscm_torchrl.materials import MATERIALS, get_material
 
+from ._backend import namespace, view
+
 __all__ = ["ImpactAudio", "IMPULSE_KEYS"]
 
 # in_keys, in this order: impact impulse [N, C, S] (N*s), partner [N, C, S] (int), scrape [N, C, S]
 # (W), material id [N, C] (int), microphone distance [N, C] (m).
 # Below this mode amplitude (-120 dBFS) a tail is inaudible and is dropped.
 _SILENT_TAIL = 1e-6
+_INAUDIBLE = 0.1  # scrape noise below this fraction of the floor's RMS (-20 dB) is not added
 IMPULSE_KEYS = ("impact_impulse", "impact_partner", "scrape", "material_id", "mic_distance")
 _PARTNER_TABLE, _PARTNER_ROBOT = 1, 2  # as in iscm_torchrl.tasks.contact_impulses
 
@@ -124,12 +127,20 @@ class ImpactAudio(Transform):
         decay = math.pi * freq * torch.tensor(etas, dtype=torch.float64)[:, None]  # 1/s
         # Modes above 0.45 * sample_rate would alias: they are silent.
         mode_gain = torch.tensor(gains, dtype=torch.float64) * (freq < nyquist_guard)
-        self.num_materials, self.modes_per_body = len(MATERIALS), freq.shape[1]
         lam = (-decay + 2j * math.pi * freq).flatten()  # [M], 1/s
         self.register_buffer("_lambda", lam.to(torch.complex64))
-        self.register_buffer("_mode_gain", mode_gain.to(torch.float32))  # [B, K]
+        # Per cube material, the gain of every bank mode for the three channels (own body, table,
+        # robot), [materials, 3, M]: row b of the bank is body b's K modes.
+        bodies, k = freq.shape
+        slot = torch.zeros(len(MATERIALS), 3, bodies, k, dtype=torch.float64)
+        for i in range(len(MATERIALS)):
+            slot[i, 0, i] = mode_gain[i]
+            slot[i, 1, bodies - 2] = mode_gain[bodies - 2]
+            slot[i, 2, bodies - 1] = mode_gain[bodies - 1]
+        self.register_buffer("_body_gains", slot.reshape(len(MATERIALS), 3, -1).to(torch.float32))
         self.register_buffer("_tail", torch.zeros(0, lam.numel(), dtype=torch.complex64))
-        self._bank_cache: tuple[int, torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+        self._tail_level = 0.0  # max |tail|, to skip silent steps without touching the tail
+        self._bank_cache: _ModalBank | None = None
         # 1-4 kHz band-pass FIR for the scrape noise: windowed-sinc difference of two low-passes.
         taps = 33
         t = torch.arange(taps, dtype=torch.float64) - (taps - 1) / 2
@@ -141,45 +152,47 @@ class ImpactAudio(Transform):
 
         fir = lowpass(4000.0) - lowpass(1000.0)
         fir = fir / fir.square().sum().sqrt()  # unit power gain on white noise
-        self.register_buffer("_fir", fir.to(torch.float32).view(1, 1, -1))
+        # A 4 s loop of unit-RMS 1-4 kHz noise, filtered once (circularly, so the loop is seamless).
+        gen = torch.Generator().manual_seed(self.seed)
+        white = torch.randn(4 * self.sample_rate, generator=gen, dtype=torch.float64)
+        padded = torch.cat([white[-(taps - 1):], white])
+        band = torch.nn.functional.conv1d(padded.view(1, 1, -1), fir.flip(0).view(1, 1, -1)).flatten()
+        self.register_buffer("_scrape_loop", (band / band.square().mean().sqrt()).to(torch.float32))
+        self.register_buffer("_sample_index", torch.arange(self.samples_per_step))
 
     # -- state -------------------------------------------------------------------------------
-    def _bank(self, substeps: int, device: torch.device):
-        """Window length W, per-window decay z^s powers [M, S], triangular matrix [M, S, S],
-        and the in-window basis exp(lambda t) [M, W], cached per substep count."""
-        if self._bank_cache is not None and self._bank_cache[0] == substeps and self._bank_cache[1].device == device:
-            return self._bank_cache[1:]
+    def _bank(self, substeps: int, device: torch.device) -> "_ModalBank":
+        """The step's linear maps for ``substeps`` windows, cached (built in float64)."""
+        bank = self._bank_cache
+        if bank is not None and bank.substeps == substeps and bank.linear.device == device:
+            return bank
         if self.samples_per_step % substeps:
             raise ValueError(f"{self.samples_per_step} samples per step do not split into {substeps} substeps")
-        window = self.samples_per_step // substeps
-        lam = self._lambda.to(device=device, dtype=torch.complex128)
-        t = torch.arange(window, device=device, dtype=torch.float64) / self.sample_rate
-        basis = torch.exp(lam[:, None] * t)  # [M, W]
-        s = torch.arange(substeps, device=device)
-        lag = (s[:, None] - s[None, :]).clamp_min(0)  # [S, S], s - j
-        z = torch.exp(lam * window / self.sample_rate)  # [M]
-        tri = (z[:, None, None] ** lag) * (s[:, None] >= s[None, :])  # [M, S, S]
-        powers = z[:, None] ** s  # [M, S]: tail decay to each window start
-        bank = (basis.to(torch.complex64), powers.to(torch.complex64), tri.to(torch.complex64), z.to(torch.complex64))
-        self._bank_cache = (substeps, *bank)
-        return bank
+        self._bank_cache = _ModalBank(self._lambda.to(torch.complex128), substeps,
+                                      self.samples_per_step // substeps, self.sample_rate, device)
+        return self._bank_cache
 
     def _noise(self, shape: tuple[int, ...], device: torch.device) -> torch.Tensor:
+        return torch.randn(shape, generator=self._rng(device), device=device)
+
+    def _rng(self, device: torch.device) -> torch.Generator:
         if self._generator is None or self._generator.device != device:
             self._generator = torch.Generator(device=device).manual_seed(self.seed)
-        return torch.randn(shape, generator=self._generator, device=device)
+        return self._generator
 
     def _ensure_tail(self, batch: int, device: torch.device) -> None:
         if self._tail.shape[0] != batch or self._tail.device != device:
             self._tail = torch.zeros(batch, self._lambda.numel(), dtype=torch.complex64, device=device)
+            self._tail_level = 0.0
 
     # -- synthesis -----------------------------------------------------------------------------
     @staticmethod
-    def _check(name: str, x: torch.Tensor) -> None:
-        # One pass: NaN fails ``>= 0``, infinity fails ``< inf``.
-        if not bool(((x >= 0) & (x < math.inf)).all()):
-            what = "NaN or infinite" if not bool(torch.isfinite(x).all()) else "negative"
-            raise ValueError(f"ImpactAudio: {name} holds {what} values; it must be finite and >= 0")
+    def _check(xp, **inputs) -> None:
+        for name, x in inputs.items():
+            if not (float(x.min()) >= 0 and float(x.max()) < math.inf):  # NaN fails both
+                what = "NaN or infinite" if not bool(xp.isfinite(x).all()) else "negative"
+                raise ValueError(f"ImpactAudio: {name.replace('_', ' ')} holds {what} values; "
+                                 "it must be finite and >= 0")
 
     def synthesize(self, impulse: torch.Tensor, partner: torch.Tensor, scrape: torch.Tensor,
                    material: torch.Tensor, distance: torch.Tensor) -> torch.Tensor:
@@ -187,60 +200,64 @@ class ImpactAudio(Transform):
 
         Advances the per-env tail (the ring-out carried into the next step).
         """
-        self._check("impact impulse", impulse)
-        self._check("scrape", scrape)
-        self._check("mic distance", distance)
+        xp = namespace(impulse)
+        impulse_a, scrape_a, distance_a = (view(x.float(), xp) for x in (impulse, scrape, distance))
+        self._check(xp, impact_impulse=impulse_a, scrape=scrape_a, mic_distance=distance_a)
         n, _, s = impulse.shape
         device = impulse.device
-        basis, powers, tri, z = self._bank(s, device)
+        bank = self._bank(s, device)
         self._ensure_tail(n, device)
-        window = self.samples_per_step // s
-
-        if not bool(impulse.any()) and float(self._tail.abs().max()) < _SILENT_TAIL:
-            # Nothing rings (the common step): skip the modal bank.
-            self._tail.zero_()
-            audio = torch.zeros(n, self.samples_per_step, device=device)
+        ringing = bool(impulse_a.any()) or self._tail_level >= _SILENT_TAIL
+        scraping = self.scrape_gain > 0 and bool(scrape_a.any())
+        if self.noise_std > 0:
+            audio = self._noise((n, self.samples_per_step), device).mul_(self.noise_std)
         else:
-            audio = self._ring(impulse, partner, material, distance, basis, powers, tri, z, window)
-        return self._add_floor(self._add_scrape(audio, scrape, distance, window))
-
-    def _ring(self, impulse, partner, material, distance, basis, powers, tri, z, window) -> torch.Tensor:
-        """The modal part of the step's audio [N, T]; advances the tail."""
-        n, _, s = impulse.shape
-        amp = self.gain * impulse / distance.clamp_min(self.min_distance)[..., None]  # [N, C, S]
-        # Excitation of every mode in every substep, E [N, M, S].
-        onehot = torch.nn.functional.one_hot(material.long(), self.num_materials).to(amp.dtype)  # [N, C, B]
-        own = torch.einsum("ncs,ncb->nbs", amp, onehot)  # [N, materials, S]
-        table = (amp * (partner == _PARTNER_TABLE)).sum(1)  # [N, S]
-        robot = (amp * (partner == _PARTNER_ROBOT)).sum(1)
-        per_body = torch.cat([own, table[:, None], robot[:, None]], dim=1)  # [N, B, S]
-        excitation = (per_body[:, :, None, :] * self._mode_gain[None, :, :, None]).reshape(n, -1, s)
-
-        amps = torch.einsum("nmj,msj->nms", excitation.to(torch.complex64), tri) + self._tail[..., None] * powers
-        self._tail = amps[..., -1] * z
-        return torch.einsum("nms,mw->nsw", amps, basis).imag.reshape(n, s * window)
-
-    def _add_scrape(self, audio: torch.Tensor, scrape: torch.Tensor, distance: torch.Tensor,
-                    window: int) -> torch.Tensor:
-        """Add band-limited noise of amplitude scrape_gain * scrape / r, constant within a substep."""
-        if self.scrape_gain == 0 or not bool(scrape.any()):
+            audio = torch.zeros(n, self.samples_per_step, device=device)
+        if not (ringing or scraping):  # the common step: the floor only
+            self._tail_level = 0.0
+            self._tail.zero_()
             return audio
-        n, c, _ = scrape.shape
-        taps = self._fir.shape[-1]
-        white = self._noise((n * c, 1, self.samples_per_step + taps - 1), audio.device)
-        band = torch.nn.functional.conv1d(white, self._fir).view(n, c, self.samples_per_step)
-        level = self.scrape_gain * scrape / distance.clamp_min(self.min_distance)[..., None]  # [N, C, S]
-        return audio + (band * level.repeat_interleave(window, dim=-1)).sum(1)
+        out = view(audio, xp)
+        inv_r = 1.0 / distance_a.clip(self.min_distance, None)[..., None]  # [N, C, 1], 1/m
+        tail = view(self._tail, xp)
+        if ringing:
+            # Excitation of every mode in every window, E [N, M, S]: the cube's own modes, the
+            # table's when it hit the table, the robot's when it hit the robot.
+            amp = self.gain * impulse_a * inv_r  # [N, C, S]
+            part = view(partner, xp)
+            channels = xp.stack([amp, amp * (part == _PARTNER_TABLE), amp * (part == _PARTNER_ROBOT)], 2)
+            gains = view(self._body_gains, xp)[view(material.long(), xp)]  # [N, C, 3, M]
+            excitation = gains.reshape(n, -1, gains.shape[-1]).swapaxes(1, 2) @ channels.reshape(n, -1, s)
+            ring, tail[...] = bank.apply(excitation, tail, xp)
+            self._tail_level = float(abs(tail).max())
+            out += ring
+        else:
+            self._tail_level = 0.0
+            tail[...] = 0
+        if scraping:
+            # Independent noise per cube adds in power: one stream at the root-sum-square level.
+            level = ((self.scrape_gain * scrape_a * inv_r) ** 2).sum(1) ** 0.5  # [N, S]
+            # Creeping contacts 20 dB under the floor are inaudible: skip their noise.
+            if float(level.max()) >= _INAUDIBLE * self.noise_std:
+                out += self._scrape_noise(level, xp)
+        return audio
 
-    def _add_floor(self, audio: torch.Tensor) -> torch.Tensor:
-        """Add the microphone's white noise at noise_floor_dbfs."""
-        if self.noise_std == 0:
-            return audio
-        return audio + self.noise_std * self._noise(tuple(audio.shape), audio.device)
+    def _scrape_noise(self, level, xp):
+        """Band-limited noise [N, T] with amplitude ``level`` [N, S] (an ``xp`` array), constant
+        within a window. Each env reads the precomputed 1-4 kHz noise loop from its own random
+        offset."""
+        n, s = level.shape
+        device = self._scrape_loop.device
+        start = torch.randint(self._scrape_loop.numel() - self.samples_per_step, (n, 1),
+                              generator=self._rng(device), device=device)
+        index = view(start, xp) + view(self._sample_index, xp)
+        band = view(self._scrape_loop, xp)[index].reshape(n, s, -1)  # [N, S, W]
+        return (band * level[..., None]).reshape(n, self.samples_per_step)
 
     def silence(self, batch: int, device: torch.device) -> torch.Tensor:
         """Audio of a step in which nothing sounds, [batch, T]: the floor noise only."""
-        return self._add_floor(torch.zeros(batch, self.samples_per_step, device=device))
+        audio = torch.zeros(batch, self.samples_per_step, device=device)
+        return audio + self.noise_std * self._noise((batch, self.samples_per_step), device) if self.noise_std else audio
 
     # -- TorchRL hooks -----------------------------------------------------------------------
     def _inputs(self, td: TensorDictBase) -> list[torch.Tensor]:
@@ -257,6 +274,7 @@ class ImpactAudio(Transform):
         self._ensure_tail(n, device)
         reset = reset_mask(self, tensordict, n, device)
         self._tail = self._tail.masked_fill(reset[:, None], 0)
+        self._tail_level = float(self._tail.abs().amax()) if n else 0.0
         tensordict_reset.set(self.out_keys[0], self.silence(n, device))
         return tensordict_reset
 
@@ -271,3 +289,40 @@ class ImpactAudio(Transform):
         """Synthesise ``audio`` for a tensordict holding the impulse keys (outside an env)."""
         tensordict.set(self.out_keys[0], self.synthesize(*self._inputs(tensordict)))
         return tensordict
+
+
+class _ModalBank:
+    """The linear maps of one step of ``substeps`` windows of ``window`` samples, for modes ``lam``.
+
+    With ``z = exp(lam * window / sr)``, the complex amplitude at window ``s``'s start is
+    ``A_s = sum_{j<=s} E_j z^(s-j) + tail z^s`` and the waveform ``Im(A_s exp(lam t))``; both are
+    linear in ``E`` and ``tail``, so they are precomputed as one real matrix:
+    audio = [E, Re tail, Im tail] @ [excite; carry]; the next tail is
+    sum_j E_j z^(S-j) + tail z^S.
+    """
+
+    def __init__(self, lam: torch.Tensor, substeps: int, window: int, sample_rate: int, device):
+        self.substeps = substeps
+        s = torch.arange(substeps)
+        t = torch.arange(window, dtype=torch.float64) / sample_rate
+        basis = torch.exp(lam[:, None] * t)  # [M, W]
+        z = torch.exp(lam * window / sample_rate)  # [M]
+        lag = s[:, None] - s[None, :]  # [S(s), S(j)]
+        tri = torch.where(lag >= 0, z[:, None, None] ** lag.clamp_min(0), 0)  # [M, S, S]
+        # excite[(m, j), (s, w)] = Im(z^(s-j) exp(lam w)), j <= s.
+        m = lam.numel()
+        excite = torch.einsum("msj,mw->mjsw", tri, basis).imag.reshape(m * substeps, -1)
+        powers = z[:, None] ** s  # [M, S]
+        carry = torch.einsum("ms,mw->msw", powers, basis).reshape(m, -1)  # tail z^s exp(lam w)
+        # Im(t * c) = Re(t) Im(c) + Im(t) Re(c)
+        self.linear = torch.cat([excite, carry.imag, carry.real]).to(device=device, dtype=torch.float32)
+        self.next_from_excitation = (z[:, None] ** (substeps - s)).to(device=device, dtype=torch.complex64)  # [M, S]
+        self.next_from_tail = (z ** substeps).to(device=device, dtype=torch.complex64)  # [M]
+
+    def apply(self, excitation, tail, xp):
+        """Audio [N, S * W] and the next tail [N, M] from excitation [N, M, S] and tail [N, M],
+        as arrays of ``xp`` (numpy or torch)."""
+        n = excitation.shape[0]
+        audio = xp.concatenate([excitation.reshape(n, -1), tail.real, tail.imag], -1) @ view(self.linear, xp)
+        next_tail = (excitation * view(self.next_from_excitation, xp)).sum(-1) + tail * view(self.next_from_tail, xp)
+        return audio, next_tail

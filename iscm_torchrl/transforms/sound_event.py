@@ -20,6 +20,8 @@ from tensordict.utils import NestedKey
 from torchrl.data import Categorical, TensorSpec
 from torchrl.envs.transforms import Transform
 
+from ._backend import namespace, to_tensor, view
+
 __all__ = ["SoundEvent"]
 
 
@@ -42,12 +44,19 @@ class SoundEvent(Transform):
         self.noise_floor_dbfs, self.margin_db = float(noise_floor_dbfs), float(margin_db)
 
     def _apply_transform(self, audio: torch.Tensor) -> torch.Tensor:
+        xp = namespace(audio)
         t = audio.shape[-1] - audio.shape[-1] % self.frame_length
-        frames = audio[..., :t].reshape(*audio.shape[:-1], -1, self.frame_length)
-        return (frames.square().mean(-1).amax(-1, keepdim=True) > self.threshold)
+        frames = view(audio, xp)[..., :t].reshape(*audio.shape[:-1], -1, self.frame_length)
+        loudest = xp.amax((frames * frames).mean(-1), -1)  # mean square of the loudest frame
+        return to_tensor(loudest > self.threshold).reshape(*audio.shape[:-1], 1)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        for in_key, out_key in zip(self.in_keys, self.out_keys):
+            next_tensordict.set(out_key, self._apply_transform(next_tensordict.get(in_key)))
+        return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
+        return self._step(tensordict, tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
         for in_key, out_key in zip(self.in_keys, self.out_keys):

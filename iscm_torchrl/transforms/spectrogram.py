@@ -4,7 +4,12 @@ The grid comes from the STFT itself, not from a resize: with the default 16 kHz 
 samples a step (20 Hz control), ``n_fft = 62`` gives 32 frequency bins (0 to 8 kHz, 258 Hz apart)
 and ``hop = 25`` samples (1.56 ms) gives 33 frames with ``center=True`` (zero padding at the step's
 edges), of which the first 32 are kept (the 33rd is centred on the next step's first sample). Hann
-window of 62 samples. Power ``|X|^2`` in dB is mapped linearly to [-1, 1] over
+window of 62 samples (periodic, torch's default).
+
+The STFT is computed as one matrix product of the zero-padded frames with the Hann-windowed
+real DFT basis (numpy on the CPU, see :mod:`._backend`): the same numbers as ``torch.stft(audio, 62, 25, window=hann, center=True,
+pad_mode="constant")[..., :32]`` (a test checks it), at a quarter of its cost on 62-sample frames,
+where the FFT's per-call overhead dominates. Power ``|X|^2`` in dB is mapped linearly to [-1, 1] over
 ``[floor + margin_db, floor + margin_db + dynamic_range_db]`` and clipped, where ``floor`` is the
 expected power of the microphone noise (``noise_floor_dbfs``) in one bin. The margin (12 dB)
 puts the noise's power fluctuations below the lower edge, so silence reads exactly -1.
@@ -24,6 +29,7 @@ from tensordict.utils import NestedKey
 from torchrl.data import Bounded, TensorSpec
 from torchrl.envs.transforms import Transform
 
+from ._backend import namespace, to_tensor, view
 from .impact_audio import dbfs_to_amplitude
 
 __all__ = ["Spectrogram"]
@@ -47,28 +53,51 @@ class Spectrogram(Transform):
         super().__init__(in_keys=["audio"] if in_keys is None else in_keys,
                          out_keys=["spectrogram"] if out_keys is None else out_keys)
         self.n_fft, self.hop, self.n_frames = int(n_fft), int(hop), int(n_frames)
-        window = torch.hann_window(self.n_fft)
-        self.register_buffer("_window", window)
+        window = torch.hann_window(self.n_fft, dtype=torch.float64)
+        # Windowed real DFT basis [n_fft, 2 * bins]: cos columns then -sin columns.
+        bins = self.n_fft // 2 + 1
+        angle = 2 * math.pi * torch.outer(torch.arange(self.n_fft, dtype=torch.float64),
+                                          torch.arange(bins, dtype=torch.float64)) / self.n_fft
+        basis = torch.cat([torch.cos(angle), -torch.sin(angle)], dim=1) * window[:, None]
+        self.register_buffer("_dft", basis.to(torch.float32))
+        self._index_cache: tuple[int, torch.Tensor, torch.Tensor] | None = None
         # Expected |X|^2 of white noise of variance s^2 in one bin: s^2 * sum(w^2).
         floor_power = dbfs_to_amplitude(noise_floor_dbfs) ** 2 * float(window.square().sum())
         self.low_db = 10.0 * math.log10(floor_power) + margin_db
         self.dynamic_range_db = float(dynamic_range_db)
 
+    def _frames(self, samples: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Sample index [n_frames, n_fft] of each frame's samples, and 1/0 where they are padding."""
+        if self._index_cache is None or self._index_cache[0] != samples:
+            frames = 1 + samples // self.hop
+            if frames < self.n_frames:
+                raise ValueError(f"Spectrogram: {samples} samples give {frames} frames with hop {self.hop}; "
+                                 f"{self.n_frames} frames asked for")
+            # Frame t is centred on sample t * hop (as torch.stft's center=True), zero padded.
+            index = torch.arange(self.n_frames)[:, None] * self.hop + torch.arange(self.n_fft) - self.n_fft // 2
+            inside = ((index >= 0) & (index < samples)).float()
+            self._index_cache = (samples, index.clamp(0, samples - 1), inside)
+        return self._index_cache[1:]
+
     def _apply_transform(self, audio: torch.Tensor) -> torch.Tensor:
-        batch = audio.shape[:-1]
-        frames = 1 + audio.shape[-1] // self.hop
-        if frames < self.n_frames:
-            raise ValueError(f"Spectrogram: {audio.shape[-1]} samples give {frames} frames with hop {self.hop}; "
-                             f"{self.n_frames} frames asked for")
-        x = torch.stft(audio.reshape(-1, audio.shape[-1]), self.n_fft, hop_length=self.hop,
-                       window=self._window.to(audio.device), center=True, pad_mode="constant",
-                       return_complex=True)[..., : self.n_frames]
-        db = 10.0 * torch.log10(x.real.square() + x.imag.square() + 1e-20)
-        spec = ((db - self.low_db) / self.dynamic_range_db * 2.0 - 1.0).clamp(-1.0, 1.0)
-        return spec.reshape(*batch, 1, *spec.shape[-2:])
+        xp = namespace(audio)
+        index, inside = (view(t.to(audio.device), xp) for t in self._frames(audio.shape[-1]))
+        x = view(audio, xp).reshape(-1, audio.shape[-1])
+        re_im = (x[:, index] * inside) @ view(self._dft, xp)  # [B, T, 2 * F]
+        bins = re_im.shape[-1] // 2
+        power = (re_im * re_im).reshape(*re_im.shape[:-1], 2, bins).sum(-2) + 1e-20  # [B, T, F]
+        # 10 log10(p) mapped from [low_db, low_db + range] to [-1, 1].
+        spec = (xp.log10(power) * (20.0 / self.dynamic_range_db) - (2.0 * self.low_db / self.dynamic_range_db + 1.0))
+        spec = spec.clip(-1.0, 1.0).swapaxes(-1, -2)
+        return to_tensor(spec).reshape(*audio.shape[:-1], 1, bins, self.n_frames)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        for in_key, out_key in zip(self.in_keys, self.out_keys):
+            next_tensordict.set(out_key, self._apply_transform(next_tensordict.get(in_key)))
+        return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
+        return self._step(tensordict, tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
         for in_key, out_key in zip(self.in_keys, self.out_keys):
