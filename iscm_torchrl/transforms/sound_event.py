@@ -15,17 +15,16 @@ import math
 from typing import Sequence
 
 import torch
-from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import Categorical, TensorSpec
-from torchrl.envs.transforms import Transform
 
 from ._backend import namespace, to_tensor, view
+from ._feature import AudioFeature
 
 __all__ = ["SoundEvent"]
 
 
-class SoundEvent(Transform):
+class SoundEvent(AudioFeature):
     """``sound_event`` [N, 1] (bool) from ``audio`` [N, T].
 
     Args:
@@ -49,14 +48,6 @@ class SoundEvent(Transform):
         frames = view(audio, xp)[..., :t].reshape(*audio.shape[:-1], -1, self.frame_length)
         loudest = xp.amax((frames * frames).mean(-1), -1)  # mean square of the loudest frame
         return to_tensor(loudest > self.threshold).reshape(*audio.shape[:-1], 1)
-
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        for in_key, out_key in zip(self.in_keys, self.out_keys):
-            next_tensordict.set(out_key, self._apply_transform(next_tensordict.get(in_key)))
-        return next_tensordict
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._step(tensordict, tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
         for in_key, out_key in zip(self.in_keys, self.out_keys):

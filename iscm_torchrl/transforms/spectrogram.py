@@ -24,18 +24,17 @@ import math
 from typing import Sequence
 
 import torch
-from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import Bounded, TensorSpec
-from torchrl.envs.transforms import Transform
 
 from ._backend import namespace, to_tensor, view
+from ._feature import AudioFeature
 from .impact_audio import dbfs_to_amplitude
 
 __all__ = ["Spectrogram"]
 
 
-class Spectrogram(Transform):
+class Spectrogram(AudioFeature):
     """Log-power STFT of ``audio`` [N, T] into ``spectrogram`` [N, 1, n_fft // 2 + 1, n_frames].
 
     Args:
@@ -90,14 +89,6 @@ class Spectrogram(Transform):
         spec = (xp.log10(power) * (20.0 / self.dynamic_range_db) - (2.0 * self.low_db / self.dynamic_range_db + 1.0))
         spec = spec.clip(-1.0, 1.0).swapaxes(-1, -2)
         return to_tensor(spec).reshape(*audio.shape[:-1], 1, bins, self.n_frames)
-
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        for in_key, out_key in zip(self.in_keys, self.out_keys):
-            next_tensordict.set(out_key, self._apply_transform(next_tensordict.get(in_key)))
-        return next_tensordict
-
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._step(tensordict, tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
         for in_key, out_key in zip(self.in_keys, self.out_keys):
