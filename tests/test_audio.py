@@ -53,6 +53,14 @@ def test_zero_impulses_give_only_the_floor():
     assert (y != 0).all()  # the reference code's "any non-zero value" rule would fire on every step
 
 
+def test_the_floor_reads_minus_one_over_many_seeds():
+    spec, event = Spectrogram(), SoundEvent()
+    for seed in range(8):  # 8 x 512 floor-only steps
+        y = ImpactAudio(SR, 20, seed=seed).synthesize(*inputs(n=512, c=3))
+        assert (spec._apply_transform(y) == -1).all(), seed
+        assert not event._apply_transform(y).any(), seed
+
+
 def test_amplitude_is_linear_in_the_impulse():
     a = quiet().synthesize(*inputs(impulse=0.3, partner=1))
     b = quiet().synthesize(*inputs(impulse=0.6, partner=1))
@@ -165,7 +173,9 @@ def test_spectrogram_equals_torch_stft():
     x = torch.randn(3, T, generator=torch.Generator().manual_seed(0)) * 0.05
     stft = torch.stft(x, 62, hop_length=25, window=torch.hann_window(62), center=True, pad_mode="constant",
                       return_complex=True)[..., :32]
-    ref = ((10 * torch.log10(stft.abs() ** 2 + 1e-20) - spec.low_db) / spec.dynamic_range_db * 2 - 1).clamp(-1, 1)
+    edge = torch.full((32, 1), spec.low_db)
+    edge[[0, 31]] += 4.0  # the real DC and Nyquist bins have a 4 dB higher lower edge
+    ref = ((10 * torch.log10(stft.abs() ** 2 + 1e-20) - edge) / spec.dynamic_range_db * 2 - 1).clamp(-1, 1)
     assert torch.allclose(spec._apply_transform(x)[:, 0], ref, atol=1e-4)
 
 
@@ -248,3 +258,31 @@ def test_numpy_and_torch_backends_agree():
     assert torch.allclose(spec._apply_transform(audio), torch.cat([spec._apply_transform(a[None]) for a in audio]),
                           atol=1e-4)
     assert torch.equal(event._apply_transform(audio), torch.cat([event._apply_transform(a[None]) for a in audio]))
+
+
+def test_tail_survives_state_dict_round_trip():
+    a = quiet()
+    a.synthesize(*inputs(n=2, impulse=1.0))
+    state = a.state_dict()
+    b = quiet()
+    b.load_state_dict(state)
+    assert torch.equal(b._tail, a._tail)
+    assert torch.allclose(b.synthesize(*inputs(n=2)), a.synthesize(*inputs(n=2)))
+    assert b.synthesize(*inputs(n=2)).abs().max() > 1e-3  # still ringing after the load
+
+
+def test_multi_dimensional_batch_outside_a_serial_env():
+    env = TransformedEnv(SerialEnv(2, lambda: ImpulseToyEnv(1)), Compose(*sound_transforms()))
+    check_env_specs(env)
+    td = env.rollout(3)
+    assert td["next", "audio"].shape == (2, 1, 3, T)
+    assert td["next", "spectrogram"].shape == (2, 1, 3, 1, 32, 32)
+    env.close()
+
+
+def test_bad_ids_raise():
+    args = list(inputs(impulse=0.1))
+    with pytest.raises(ValueError, match="material ids"):
+        quiet().synthesize(*args[:3], torch.full((1, 1), 7), args[4])
+    with pytest.raises(ValueError, match="partner ids"):
+        quiet().synthesize(args[0], torch.full_like(args[1], 5), *args[2:])

@@ -49,14 +49,14 @@ IMPULSE_KEYS = ("impact_impulse", "impact_partner", "scrape", "material_id", "mi
 _PARTNER_TABLE, _PARTNER_ROBOT = 1, 2  # as in iscm_torchrl.tasks.contact_impulses
 
 
-def reset_mask(transform: Transform, tensordict: TensorDictBase | None, batch: int,
+def reset_mask(transform: Transform, tensordict: TensorDictBase | None, batch: torch.Size,
                device: torch.device) -> torch.Tensor:
-    """Which of the ``batch`` envs a reset call resets, [batch] bool (all when no ``_reset`` entry)."""
+    """Which envs of batch shape ``batch`` a reset call resets, bool [*batch] (all without ``_reset``)."""
     if tensordict is None:
         return torch.ones(batch, dtype=torch.bool, device=device)
     parent = transform.parent
     key = parent.reset_keys[0] if parent is not None and parent.reset_keys else "_reset"
-    return _get_reset(key, tensordict).reshape(batch)
+    return _get_reset(key, tensordict).expand(batch)
 
 
 def dbfs_to_amplitude(dbfs: float) -> float:
@@ -77,7 +77,9 @@ class ImpactAudio(Transform):
         scrape_gain: noise amplitude per W of scrape at 1 m.
         min_distance: distances below this (m) are taken as this (near-field clamp).
         noise_floor_dbfs: microphone noise level (RMS, dBFS); ``None`` for no noise.
-        seed: seed of the noise generator (microphone and scrape noise).
+        seed: seed of the noise generator (microphone and scrape noise). ``TransformedEnv.set_seed``
+            seeds only the base env, so give each worker of a SerialEnv / ParallelEnv its own seed
+            here (``make_env(seed=...)`` does).
         in_keys: the five impulse keys, in the order of :data:`IMPULSE_KEYS`.
         out_keys: ``["audio"]``, float32 [N, samples_per_step].
     """
@@ -196,13 +198,28 @@ class ImpactAudio(Transform):
 
     def synthesize(self, impulse: torch.Tensor, partner: torch.Tensor, scrape: torch.Tensor,
                    material: torch.Tensor, distance: torch.Tensor) -> torch.Tensor:
-        """One step of audio [N, T] from impulse, partner, scrape [N, C, S], material, distance [N, C].
+        """One step of audio [*B, T] from impulse, partner, scrape [*B, C, S], material, distance [*B, C].
 
+        Any batch shape ``B`` (flattened inside: the tail is kept per env, [prod(B), M]).
         Advances the per-env tail (the ring-out carried into the next step).
         """
+        batch, (c, s) = impulse.shape[:-2], impulse.shape[-2:]
+        if batch.numel() == 0:
+            return torch.zeros(*batch, self.samples_per_step, device=impulse.device)
+        impulse, partner, scrape = (x.reshape(-1, c, s) for x in (impulse, partner, scrape))
+        material, distance = material.reshape(-1, c), distance.reshape(-1, c)
+        return self._synthesize(impulse, partner, scrape, material, distance).reshape(*batch, -1)
+
+    def _synthesize(self, impulse, partner, scrape, material, distance) -> torch.Tensor:
         xp = namespace(impulse)
         impulse_a, scrape_a, distance_a = (view(x.float(), xp) for x in (impulse, scrape, distance))
         self._check(xp, impact_impulse=impulse_a, scrape=scrape_a, mic_distance=distance_a)
+        part, mat = view(partner, xp), view(material.long(), xp)
+        if int(part.min()) < 0 or int(part.max()) > 3:
+            raise ValueError("ImpactAudio: impact partner ids must be 0 (none), 1 (table), 2 (robot) or 3 (cube)")
+        if int(mat.min()) < 0 or int(mat.max()) >= len(MATERIALS):
+            raise ValueError(f"ImpactAudio: material ids must be in [0, {len(MATERIALS)}), "
+                             "rows of iscm_torchrl.materials.MATERIALS")
         n, _, s = impulse.shape
         device = impulse.device
         bank = self._bank(s, device)
@@ -224,9 +241,8 @@ class ImpactAudio(Transform):
             # Excitation of every mode in every window, E [N, M, S]: the cube's own modes, the
             # table's when it hit the table, the robot's when it hit the robot.
             amp = self.gain * impulse_a * inv_r  # [N, C, S]
-            part = view(partner, xp)
             channels = xp.stack([amp, amp * (part == _PARTNER_TABLE), amp * (part == _PARTNER_ROBOT)], 2)
-            gains = view(self._body_gains, xp)[view(material.long(), xp)]  # [N, C, 3, M]
+            gains = view(self._body_gains, xp)[mat]  # [N, C, 3, M]
             excitation = gains.reshape(n, -1, gains.shape[-1]).swapaxes(1, 2) @ channels.reshape(n, -1, s)
             ring, tail[...] = bank.apply(excitation, tail, xp)
             self._tail_level = float(abs(tail).max())
@@ -270,13 +286,24 @@ class ImpactAudio(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         impulse = tensordict_reset.get(self.in_keys[0])
-        n, device = impulse.shape[0], impulse.device
+        batch, device = impulse.shape[:-2], impulse.device
+        n = batch.numel()
         self._ensure_tail(n, device)
-        reset = reset_mask(self, tensordict, n, device)
+        reset = reset_mask(self, tensordict, batch, device).reshape(n)
         self._tail = self._tail.masked_fill(reset[:, None], 0)
         self._tail_level = float(self._tail.abs().amax()) if n else 0.0
-        tensordict_reset.set(self.out_keys[0], self.silence(n, device))
+        tensordict_reset.set(self.out_keys[0], self.silence(n, device).reshape(*batch, -1))
         return tensordict_reset
+
+    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                              error_msgs) -> None:
+        # The tail's size is the env batch, unknown at construction: take the saved one.
+        tail = state_dict.get(prefix + "_tail")
+        if tail is not None:
+            self._tail = torch.zeros_like(tail, device=self._tail.device)
+        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                                      error_msgs)
+        self._tail_level = float(self._tail.abs().amax()) if self._tail.numel() else 0.0
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
         ref = observation_spec[self.in_keys[0]]
@@ -286,7 +313,11 @@ class ImpactAudio(Transform):
         return observation_spec
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """Synthesise ``audio`` for a tensordict holding the impulse keys (outside an env)."""
+        """Synthesise ``audio`` for a tensordict holding the impulse keys (outside an env).
+
+        This advances the same tail and noise generator as the env steps do: use a separate
+        ImpactAudio for offline synthesis beside a running env.
+        """
         tensordict.set(self.out_keys[0], self.synthesize(*self._inputs(tensordict)))
         return tensordict
 

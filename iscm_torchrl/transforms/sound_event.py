@@ -43,6 +43,7 @@ class SoundEvent(AudioFeature):
         self.noise_floor_dbfs, self.margin_db = float(noise_floor_dbfs), float(margin_db)
 
     def _apply_transform(self, audio: torch.Tensor) -> torch.Tensor:
+        audio = audio.float()
         xp = namespace(audio)
         t = audio.shape[-1] - audio.shape[-1] % self.frame_length
         frames = view(audio, xp)[..., :t].reshape(*audio.shape[:-1], -1, self.frame_length)

@@ -12,7 +12,9 @@ pad_mode="constant")[..., :32]`` (a test checks it), at a quarter of its cost on
 where the FFT's per-call overhead dominates. Power ``|X|^2`` in dB is mapped linearly to [-1, 1] over
 ``[floor + margin_db, floor + margin_db + dynamic_range_db]`` and clipped, where ``floor`` is the
 expected power of the microphone noise (``noise_floor_dbfs``) in one bin. The margin (12 dB)
-puts the noise's power fluctuations below the lower edge, so silence reads exactly -1.
+puts the noise's power fluctuations below the lower edge, so silence reads exactly -1: the
+power of a complex bin exceeds 16x its mean with probability e^-16 = 1e-7; the DC and Nyquist
+bins are real, with a heavier tail, and get 4 dB more margin (their chance: 3e-10).
 
 Output ``spectrogram`` float32 [N, 1, F, T] = [N, 1, 32, 32]: row ``f`` is frequency bin ``f``
 (row 0 the lowest), column ``t`` is time within the step.
@@ -32,6 +34,8 @@ from ._feature import AudioFeature
 from .impact_audio import dbfs_to_amplitude
 
 __all__ = ["Spectrogram"]
+
+_REAL_BIN_MARGIN_DB = 4.0
 
 
 class Spectrogram(AudioFeature):
@@ -64,6 +68,12 @@ class Spectrogram(AudioFeature):
         floor_power = dbfs_to_amplitude(noise_floor_dbfs) ** 2 * float(window.square().sum())
         self.low_db = 10.0 * math.log10(floor_power) + margin_db
         self.dynamic_range_db = float(dynamic_range_db)
+        # Lower edge per bin (dB): the real bins (DC, Nyquist) 4 dB higher.
+        edge = torch.full((bins,), self.low_db)
+        edge[0] += _REAL_BIN_MARGIN_DB
+        if self.n_fft % 2 == 0:
+            edge[-1] += _REAL_BIN_MARGIN_DB
+        self.register_buffer("_offset", 2.0 * edge / self.dynamic_range_db + 1.0)
 
     def _frames(self, samples: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Sample index [n_frames, n_fft] of each frame's samples, and 1/0 where they are padding."""
@@ -79,14 +89,15 @@ class Spectrogram(AudioFeature):
         return self._index_cache[1:]
 
     def _apply_transform(self, audio: torch.Tensor) -> torch.Tensor:
+        audio = audio.float()
         xp = namespace(audio)
         index, inside = (view(t.to(audio.device), xp) for t in self._frames(audio.shape[-1]))
         x = view(audio, xp).reshape(-1, audio.shape[-1])
         re_im = (x[:, index] * inside) @ view(self._dft, xp)  # [B, T, 2 * F]
         bins = re_im.shape[-1] // 2
         power = (re_im * re_im).reshape(*re_im.shape[:-1], 2, bins).sum(-2) + 1e-20  # [B, T, F]
-        # 10 log10(p) mapped from [low_db, low_db + range] to [-1, 1].
-        spec = (xp.log10(power) * (20.0 / self.dynamic_range_db) - (2.0 * self.low_db / self.dynamic_range_db + 1.0))
+        # 10 log10(p) mapped from [edge, edge + range] to [-1, 1].
+        spec = xp.log10(power) * (20.0 / self.dynamic_range_db) - view(self._offset, xp)
         spec = spec.clip(-1.0, 1.0).swapaxes(-1, -2)
         return to_tensor(spec).reshape(*audio.shape[:-1], 1, bins, self.n_frames)
 
