@@ -66,11 +66,14 @@ def main() -> None:
         ("PushCube-v1, rgb 84x84 (ManiSkill)", "cpu x1", lambda: gym.make("PushCube-v1", **rgb84)),
         ("PushCube-v1, state (ManiSkill)", "cpu x1", lambda: gym.make("PushCube-v1", obs_mode="state")),
         ("PushOutThree-v1, rgb 84x84 + impulses (ManiSkill)", "cpu x1", lambda: gym.make("PushOutThree-v1")),
-        ("PushOutThree-v1, rgb 84x84 + impulses (TorchRL env)", "cpu x1", lambda: make_env("push_out_three")),
+        ("PushOutThree-v1, rgb 84x84 + impulses (TorchRL env)", "cpu x1",
+         lambda: make_env("push_out_three", sound=False, frame_stack=1)),
+        ("PushOutThree-v1, pre-training env: + sound, 3 frames stacked (TorchRL env)", "cpu x1",
+         lambda: make_env("push_out_three")),
     ]
     if torch.cuda.is_available():
         n = args.gpu_envs
-        rows.append((f"PushOutThree-v1, rgb 84x84 + impulses (TorchRL env)", f"cuda x{n}",
+        rows.append(("PushOutThree-v1, pre-training env: + sound, 3 frames stacked (TorchRL env)", f"cuda x{n}",
                      lambda: make_env("push_out_three", num_envs=n, device="cuda")))
 
     results = []

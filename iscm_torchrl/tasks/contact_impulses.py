@@ -104,13 +104,14 @@ class ContactImpulseRecorder:
             self._pair_cube = torch.tensor([self.cubes.index(p[0]) for p in pairs], device=self.device)
             self._pair_vel_row = torch.tensor([p[4] for p in pairs], device=self.device)
         else:
-            # One env: contacts are matched to pairs by entity, and both bodies' velocities are read
-            # from the contact itself (static bodies have none).
+            # One env: contacts are matched to pairs by their two body components (either order);
+            # each entry says whether the cube is the first body and whether the partner moves.
             self._cpu_pair_index = {}
-            for p, (a, b, *_) in enumerate(pairs):
-                ea, eb = a._bodies[0].entity, b._bodies[0].entity
-                self._cpu_pair_index[(ea, eb)] = (p, 1.0)
-                self._cpu_pair_index[(eb, ea)] = (p, -1.0)
+            for p, (a, b, kind, *_) in enumerate(pairs):
+                ca, cb = a._bodies[0], b._bodies[0]
+                moves = kind != PARTNER_TABLE
+                self._cpu_pair_index[(ca, cb)] = (p, True, moves)
+                self._cpu_pair_index[(cb, ca)] = (p, False, moves)
 
         # Raw pair impulses (N*s) and relative velocities (m/s) per substep, [N, 1 + S, P, 3];
         # slot 0 holds the previous step's last substep, the contact history of the first rise.
@@ -175,15 +176,13 @@ class ContactImpulseRecorder:
             imp, v_rel, index = self._raw_impulse[0, k], self._raw_v_rel[0, k], self._cpu_pair_index
             for contact in self.scene.px.get_contacts():
                 b0, b1 = contact.bodies
-                hit = index.get((b0.entity, b1.entity))
+                hit = index.get((b0, b1))
                 if hit is None:
                     continue
-                p, sign = hit
+                p, cube_first, partner_moves = hit
                 imp[p] += sum(point.impulse for point in contact.points)
-                # v(a) - v(b), with a the pair's cube; the sign says which body a is.
-                v0 = b0.linear_velocity if hasattr(b0, "linear_velocity") else 0.0
-                v1 = b1.linear_velocity if hasattr(b1, "linear_velocity") else 0.0
-                v_rel[p] = sign * (v0 - v1)
+                cube, partner = (b0, b1) if cube_first else (b1, b0)
+                v_rel[p] = cube.linear_velocity - partner.linear_velocity if partner_moves else cube.linear_velocity
         self._substep = k
 
     def finish_step(self) -> None:
@@ -201,9 +200,17 @@ class ContactImpulseRecorder:
         self.scrape = as_torch(scrape).to(self.device)
 
 
-    def info(self) -> dict[str, torch.Tensor]:
-        """The step's impulse entries of ManiSkill's ``info`` (see the module docstring)."""
-        pos = torch.stack([c.pose.p for c in self.cubes], dim=1)  # [N, C, 3]
+    def cube_positions(self) -> torch.Tensor:
+        """Cube centres [N, C, 3] (m, world frame)."""
+        if self.scene.gpu_sim_enabled:
+            return torch.stack([c.pose.p for c in self.cubes], dim=1)
+        # One env: read the entities' poses directly (ManiSkill's batched Pose costs ~15 us a cube).
+        return torch.from_numpy(np.stack([c._objs[0].pose.p for c in self.cubes])[None]).to(self.device)
+
+    def info(self, positions: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """The step's impulse entries of ManiSkill's ``info`` (see the module docstring);
+        ``positions`` [N, C, 3] saves reading the cube poses again."""
+        pos = self.cube_positions() if positions is None else positions
         return dict(
             impact_impulse=self.impact_impulse.sum(-1),
             impact_impulse_substeps=self.impact_impulse,

@@ -186,10 +186,9 @@ class PushOutEnv(BaseEnv):
         self.impulses.finish_step()
 
     def evaluate(self) -> dict[str, torch.Tensor]:
-        info = self.impulses.info()
-        xy = torch.stack([c.pose.p[:, :2] for c in self.cubes], dim=1)  # [N, C, 2]
-        outside = torch.linalg.norm(xy, dim=-1) > CIRCLE_RADIUS  # circle centre at the origin
-        return dict(success=outside.all(dim=-1), **info)
+        pos = self.impulses.cube_positions()  # [N, C, 3]
+        outside = torch.linalg.norm(pos[..., :2], dim=-1) > CIRCLE_RADIUS  # circle centre at the origin
+        return dict(success=outside.all(dim=-1), **self.impulses.info(pos))
 
     def _get_obs_agent(self):
         # The paper's agent sees pixels only: no proprioception unless the state is asked for.
