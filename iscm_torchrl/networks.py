@@ -5,15 +5,16 @@
   ``size="paper"``: strides (2, 1, 1, 1) -> 32 x 35 x 35 = 39,200 features (the reference code);
   ``size="lite"``: strides (2, 2, 2, 1) -> 32 x 7 x 7 = 1,568 features, for CPU runs.
 - :class:`Actor`: Linear(F -> 50) LayerNorm Tanh trunk, 1024-1024 ReLU MLP, tanh action.
-- :class:`TwinCritic`: its own 50-d trunk, the action concatenated, two Q heads 1024-1024 ->
-  ``state_action_value`` [B, 2] (one column a head).
+- :class:`TwinCritic`: its own 50-d trunk, the action concatenated, two Q heads 1024-1024;
+  ``state_action_value`` [B, 1] is their minimum (clipped double-Q, as the reference's target).
 - :class:`RandomShift`: random-shift augmentation (replicate pad 4, random crop), pixels only.
 - :func:`exploration_noise`: Gaussian action noise, std 0.2 clipped at 0.3, then clipped to [-1, 1].
 
 :func:`make_agent_modules` wires them with keys: the encoder reads ``pixels`` and writes
-``features``; the actor reads ``features`` and writes ``action``; the value network is the encoder
-followed by the critic (``pixels``, ``action`` -> ``state_action_value``), so that the critic loss
-trains the encoder while the actor, which reads features computed without gradient, does not.
+``features``; the actor reads ``features`` and writes ``action``; the value network is a
+:class:`SharedEncoder` followed by the critic (``pixels``, ``action`` -> ``state_action_value``), so
+that TorchRL's ``DDPGLoss`` trains the encoder through the critic loss while the actor, which
+reads detached features, does not.
 """
 
 from __future__ import annotations
@@ -21,10 +22,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
 
-__all__ = ["ENCODER_STRIDES", "Encoder", "Actor", "TwinCritic", "RandomShift", "AgentModules",
+__all__ = ["ENCODER_STRIDES", "Encoder", "SharedEncoder", "Actor", "TwinCritic", "RandomShift", "AgentModules",
            "make_agent_modules", "exploration_noise"]
 
 ENCODER_STRIDES = {"paper": (2, 1, 1, 1), "lite": (2, 2, 2, 1)}
@@ -63,6 +65,42 @@ class Encoder(nn.Module):
         return h.flatten(1).reshape(*pixels.shape[:-3], -1)
 
 
+class SharedEncoder(TensorDictModuleBase):
+    """The encoder as the first module of the value network, computing each features tensor once.
+
+    ``DDPGLoss`` runs its value network on detached copies of the batch, so a critic loss that is
+    to train the encoder must encode the pixels itself. To share that one encoder pass with the
+    curiosity loss, the update step encodes the batch (with gradient) and hands the result over with
+    :meth:`provide`; then, on a call for the same pixels (same storage), this module outputs those
+    features, graph attached, instead of encoding again. Where the tensordict already holds
+    ``features`` (the actor loss, the target on the next observation) they are used as they are.
+    """
+
+    def __init__(self, encoder: Encoder, in_key: str = "pixels", out_key: str = "features"):
+        super().__init__()
+        self.encoder = encoder
+        self.in_keys, self.out_keys = [in_key], [out_key]
+        self._provided: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def provide(self, pixels: torch.Tensor, features: torch.Tensor) -> None:
+        """Use ``features`` for calls on (views of the storage of) ``pixels``; ``clear()`` after."""
+        self._provided = (pixels, features)
+
+    def clear(self) -> None:
+        self._provided = None
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        out_key = self.out_keys[0]
+        if out_key in tensordict.keys():
+            return tensordict
+        pixels = tensordict.get(self.in_keys[0])
+        if self._provided is not None:
+            given, features = self._provided
+            if pixels.data_ptr() == given.data_ptr() and pixels.shape == given.shape:
+                return tensordict.set(out_key, features)
+        return tensordict.set(out_key, self.encoder(pixels))
+
+
 def _trunk(in_dim: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(in_dim, TRUNK_DIM), nn.LayerNorm(TRUNK_DIM), nn.Tanh())
 
@@ -86,7 +124,13 @@ class Actor(nn.Module):
 
 
 class TwinCritic(nn.Module):
-    """(features [B, F], action [B, A]) -> the two heads' Q values [B, 2]."""
+    """(features [B, F], action [B, A]) -> min(Q1, Q2) [B, 1].
+
+    TorchRL's ``DDPGLoss`` and its TD(0) estimator hold one value per sample, so the critic reports
+    the minimum of its two heads: the actor and the TD target see the clipped double-Q value, as in
+    the reference code, and the regression trains, sample by sample, the head that is lower
+    (the reference regresses both heads). :meth:`heads` gives both.
+    """
 
     def __init__(self, feature_dim: int, action_dim: int, hidden: int = HIDDEN):
         super().__init__()
@@ -95,9 +139,13 @@ class TwinCritic(nn.Module):
         self.q2 = _mlp(TRUNK_DIM + action_dim, 1, hidden)
         self.apply(orthogonal_init)
 
-    def forward(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    def heads(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Both heads' Q values [B, 2]."""
         h = torch.cat([self.trunk(features), action], dim=-1)
         return torch.cat([self.q1(h), self.q2(h)], dim=-1)
+
+    def forward(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.heads(features, action).amin(-1, keepdim=True)
 
 
 class RandomShift(nn.Module):
@@ -132,9 +180,9 @@ def exploration_noise(action: torch.Tensor, std: float = 0.2, clip: float = 0.3,
 class AgentModules:
     """The agent's TensorDict modules, sharing one encoder."""
 
-    encoder: TensorDictModule  # pixels -> features
+    encoder: SharedEncoder  # pixels -> features
     actor: TensorDictModule  # features -> action
-    value: TensorDictSequential  # (pixels, action) -> state_action_value [B, 2]; encoder inside
+    value: TensorDictSequential  # (pixels, action) -> state_action_value [B, 1]; encoder inside
     feature_dim: int
 
 
@@ -143,7 +191,7 @@ def make_agent_modules(action_dim: int, encoder_size: str = "lite", in_channels:
     """Encoder, actor and value network with the keys above (fresh parameters)."""
     encoder = Encoder(encoder_size, in_channels, image_size)
     f = encoder.out_dim
-    enc = TensorDictModule(encoder, in_keys=["pixels"], out_keys=["features"])
+    enc = SharedEncoder(encoder)
     actor = TensorDictModule(Actor(f, action_dim, hidden), in_keys=["features"], out_keys=["action"])
     critic = TensorDictModule(TwinCritic(f, action_dim, hidden), in_keys=["features", "action"],
                               out_keys=["state_action_value"])
