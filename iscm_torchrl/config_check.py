@@ -1,0 +1,70 @@
+"""Checks of the trainer's command line and config: one clear line for each bad value.
+
+They run before anything is created (no run directory, no env), so bad input never leaves a
+half-made run behind; ``iscm_torchrl.train`` prints ``error: <message>`` and exits with code 2.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+__all__ = ["ConfigError", "check_argv", "check_config", "GROUPS"]
+
+GROUPS = ("task", "agent", "preset")
+STAGES = ("all", "pretrain", "finetune", "eval")
+INITS = ("full", "pr")
+POSITIVE = ("pretrain_frames", "finetune_frames", "frames_per_batch", "batch_size", "buffer_size", "n_step",
+            "update_every", "eval_every", "eval_episodes", "checkpoint_every", "hidden")
+
+
+class ConfigError(ValueError):
+    """A bad command-line or config value; the message names it and what is allowed."""
+
+
+def _options(config_dir: Path, group: str) -> list[str]:
+    return sorted(p.stem for p in (config_dir / group).glob("*.yaml"))
+
+
+def check_argv(argv: list[str], config_dir: Path) -> None:
+    """Check ``group=option`` arguments (and ``finetune_task=``) against the config files.
+
+    Comma lists (hydra multirun sweeps) are checked option by option.
+    """
+    for arg in argv:
+        m = re.fullmatch(r"\+?(task|agent|preset|finetune_task)=(.*)", arg)
+        if not m:
+            continue
+        key, value = m.groups()
+        group = "task" if key == "finetune_task" else key
+        allowed = _options(config_dir, group)
+        for option in value.split(","):
+            if option not in allowed:
+                raise ConfigError(f"unknown {key} {option!r}; allowed: {', '.join(allowed)}")
+
+
+def check_config(cfg: DictConfig) -> None:
+    """Check the composed config's values."""
+    if cfg.stage not in STAGES:
+        raise ConfigError(f"unknown stage {cfg.stage!r}; allowed: {', '.join(STAGES)}")
+    if cfg.init not in INITS:
+        raise ConfigError(f"unknown init {cfg.init!r}; allowed: {', '.join(INITS)}")
+    if cfg.agent.curiosity == "none" and cfg.stage == "pretrain":
+        raise ConfigError(f"agent={cfg.agent.name} has no pre-training; allowed stages: all, finetune, eval")
+    for key in POSITIVE:
+        value = cfg.preset[key]
+        if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+            raise ConfigError(f"preset.{key} must be a positive whole number, got {value!r}")
+    if not isinstance(cfg.preset.init_random_frames, int) or cfg.preset.init_random_frames < 0:
+        raise ConfigError(f"preset.init_random_frames must be a whole number >= 0, got "
+                          f"{cfg.preset.init_random_frames!r}")
+    for key in ("pretrain_frames", "finetune_frames"):
+        if cfg.preset[key] % cfg.preset.frames_per_batch:
+            raise ConfigError(f"preset.{key} ({cfg.preset[key]}) must be a multiple of preset.frames_per_batch "
+                              f"({cfg.preset.frames_per_batch})")
+    if not isinstance(cfg.collector.workers, int) or cfg.collector.workers < 0:
+        raise ConfigError(f"collector.workers must be a whole number >= 0, got {cfg.collector.workers!r}")
+    if cfg.preset.encoder not in ("paper", "lite"):
+        raise ConfigError(f"unknown preset.encoder {cfg.preset.encoder!r}; allowed: paper, lite")

@@ -1,0 +1,1 @@
+"""Hydra configs of the trainer: config.yaml and the task/, agent/, preset/ groups."""

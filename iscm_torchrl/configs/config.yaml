@@ -1,0 +1,31 @@
+# python -m iscm_torchrl.train task=push_out_three agent=iscm preset=cpu stage=all seed=0
+defaults:
+  - task: push_out_three       # pre-training task (with sound)
+  - agent: iscm                # iscm | iscm_reg | icm | ddpg
+  - preset: smoke              # smoke | cpu | paper
+  - _self_
+  - override hydra/job_logging: disabled
+
+stage: all                     # all | pretrain | finetune | eval
+init: full                     # finetune alone: full (encoder, actor, critic) | pr (encoder only)
+finetune_task: push_out_ceramic
+seed: 0
+run_dir: runs/${task.name}/${agent.name}/seed${seed}
+resume: false                  # true: continue the run in run_dir from its last checkpoint
+snapshot: null                 # finetune/eval: a checkpoint file; default: run_dir's pre-training one
+logger:
+  tensorboard: false           # CSV is always written; these are optional (torchrl loggers)
+  wandb: false                 # offline unless WANDB_MODE says otherwise
+collector:
+  workers: 0                   # >0: MultiSyncCollector with that many worker processes
+progress: true                 # tqdm bar
+
+hydra:
+  run:
+    dir: .
+  sweep:
+    dir: runs/multirun
+    subdir: ${hydra.job.num}
+  output_subdir: null
+  job:
+    chdir: false

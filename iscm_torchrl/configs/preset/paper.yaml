@@ -1,0 +1,18 @@
+# The paper's networks and frame counts, for a GPU.
+name: paper
+encoder: paper
+hidden: 1024
+pretrain_frames: 200000
+finetune_frames: 30000
+init_random_frames: 4000
+frames_per_batch: 1000
+update_every: 2
+batch_size: 256
+buffer_size: 100000
+n_step: 2
+gamma: 0.99
+tau: 0.01
+lr: 1.0e-4
+eval_every: 10000
+eval_episodes: 10
+checkpoint_every: 10000

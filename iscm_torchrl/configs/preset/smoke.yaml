@@ -1,0 +1,18 @@
+# The whole pipeline in well under 3 minutes on 2 CPU cores (tiny networks, a few hundred frames).
+name: smoke
+encoder: lite
+hidden: 64
+pretrain_frames: 300
+finetune_frames: 200
+init_random_frames: 100
+frames_per_batch: 50
+update_every: 2          # one update every this many frames
+batch_size: 32
+buffer_size: 2000
+n_step: 2
+gamma: 0.99
+tau: 0.01
+lr: 1.0e-4
+eval_every: 200          # frames
+eval_episodes: 1
+checkpoint_every: 100    # frames

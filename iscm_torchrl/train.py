@@ -1,0 +1,342 @@
+"""The trainer: ``python -m iscm_torchrl.train task=push_out_three agent=iscm preset=cpu``.
+
+``stage=all`` (default) pre-trains on ``task`` with sound and the intrinsic reward only (the
+extrinsic reward is logged, never used), then fine-tunes on ``finetune_task`` with sound off and
+the encoder frozen, twice: ``init=full`` (encoder, actor and critic from pre-training) and
+``init=pr`` (the encoder only). ``agent=ddpg`` fine-tunes from scratch. ``stage=pretrain``,
+``stage=finetune`` (with ``init``) and ``stage=eval`` run one part; ``resume=true`` continues the
+run in ``run_dir`` from its checkpoints.
+
+Run directory ``run_dir`` (default ``runs/<task>/<agent>/seed<seed>``): ``config.yaml`` (resolved),
+``logs/<stage>/scalars/<metric>.csv`` (TorchRL's CSV logger: one file a metric, lines
+``frames,value``), ``checkpoints/<stage>.pt`` (periodic, atomic) and ``<stage>_final.pt``, and
+``summary.json``. Stages: ``pretrain``, ``finetune_full``, ``finetune_pr``, ``finetune_scratch``.
+
+Metrics (CSV names): ``train/episode_reward`` (extrinsic, every finished episode, also in
+pre-training), ``train/success``, ``train/<loss or metric>`` (means over the updates of a batch),
+``eval/return`` and ``eval/success`` (deterministic policy, ``eval_episodes`` episodes every
+``eval_every`` frames), ``train/fps``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from iscm_torchrl import checkpoint
+from iscm_torchrl.config_check import ConfigError, check_argv, check_config
+
+STAGE_NAMES = ("pretrain", "finetune_full", "finetune_pr", "finetune_scratch")
+# What the replay buffer keeps of each transition: what the update reads, and the episode signals.
+REPLAY_KEYS = ("pixels", "action", "sound_event", "spectrogram", ("next", "pixels"), ("next", "reward"),
+               ("next", "done"), ("next", "terminated"), ("next", "truncated"))
+
+
+# -- builders -------------------------------------------------------------------------------------
+def build_env(cfg: DictConfig, task: DictConfig, sound: bool, seed: int):
+    """The TorchRL env of a stage, with episode returns summed (``episode_reward``)."""
+    from torchrl.envs import RewardSum
+
+    from iscm_torchrl.envs import make_env
+
+    env = make_env(task.env_id, sound=sound, seed=seed, control_mode=task.control_mode)
+    env.append_transform(RewardSum())
+    return env
+
+
+def build_curiosity(cfg: DictConfig, feature_dim: int, action_dim: int):
+    from iscm_torchrl.objectives import ICMLoss, ISCMLoss
+
+    a, hidden = cfg.agent, cfg.preset.hidden
+    if a.curiosity == "icm":
+        return ICMLoss(feature_dim, action_dim, hidden=hidden, beta=a.beta, eps=a.eps)
+    if a.curiosity == "iscm":
+        return ISCMLoss(feature_dim, action_dim, hidden=hidden, mode=a.mode, alpha=a.alpha, beta=a.beta, lam=a.lam,
+                        omega=a.omega, eps=a.eps, batch_mean_crossmodal=a.batch_mean_crossmodal)
+    return None
+
+
+class ExplorationNoise(torch.nn.Module):
+    """Gaussian action noise (std 0.2, clipped at 0.3) except under a deterministic exploration type."""
+
+    def forward(self, action: torch.Tensor) -> torch.Tensor:
+        from torchrl.envs.utils import ExplorationType, exploration_type
+
+        from iscm_torchrl.networks import exploration_noise
+
+        if exploration_type() in (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN):
+            return action
+        return exploration_noise(action)
+
+
+def build_policy(modules):
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+
+    noise = TensorDictModule(ExplorationNoise(), in_keys=["action"], out_keys=["action"])
+    return TensorDictSequential(modules.encoder, modules.actor, noise)
+
+
+def build_replay_buffer(cfg: DictConfig, ndim: int):
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.envs import MultiStepTransform
+
+    p = cfg.preset
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(p.buffer_size, ndim=ndim), batch_size=p.batch_size,
+                                  transform=MultiStepTransform(n_steps=p.n_step, gamma=p.gamma))
+
+
+def build_loggers(cfg: DictConfig, run_dir: Path, stage: str) -> list:
+    from torchrl.record.loggers import CSVLogger
+
+    loggers = [CSVLogger(exp_name=stage, log_dir=str(run_dir / "logs"))]
+    if cfg.logger.tensorboard:
+        from torchrl.record.loggers import TensorboardLogger
+
+        loggers.append(TensorboardLogger(exp_name=stage, log_dir=str(run_dir / "tensorboard")))
+    if cfg.logger.wandb:
+        import os
+
+        from torchrl.record.loggers import WandbLogger
+
+        loggers.append(WandbLogger(exp_name=f"{run_dir.name}-{stage}", save_dir=str(run_dir),
+                                   offline=os.environ.get("WANDB_MODE", "offline") == "offline"))
+    return loggers
+
+
+def truncate_csv_logs(run_dir: Path, stage: str, frames: int) -> None:
+    """Drop log lines after ``frames`` (logged after the checkpoint a run resumes from)."""
+    for f in (run_dir / "logs" / stage / "scalars").glob("*.csv"):
+        lines = [ln for ln in f.read_text().splitlines() if ln and int(float(ln.split(",")[0])) <= frames]
+        f.write_text("".join(ln + "\n" for ln in lines))
+
+
+# -- one stage --------------------------------------------------------------------------------------
+def evaluate(env, policy, episodes: int) -> tuple[float, float]:
+    """Mean return and success rate of the deterministic policy over ``episodes`` episodes."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    returns, successes = [], []
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        for _ in range(episodes):
+            td = env.rollout(env.maniskill_env.spec.max_episode_steps or 50, policy)
+            returns.append(td["next", "reward"].sum().item())
+            successes.append(float(td["next", "success"].any().item()))
+    return sum(returns) / episodes, sum(successes) / episodes
+
+
+def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None) -> dict[str, Any]:
+    """Pre-train or fine-tune one model; returns its summary. Resumes from its checkpoint."""
+    from torchrl.collectors import Collector, MultiSyncCollector
+    from tqdm import tqdm
+
+    from iscm_torchrl.networks import make_agent_modules
+    from iscm_torchrl.objectives import CuriosityDDPG
+
+    p = cfg.preset
+    ckpt_dir = run_dir / "checkpoints"
+    final_path, ckpt_path = ckpt_dir / f"{stage}_final.pt", ckpt_dir / f"{stage}.pt"
+    if final_path.exists():  # done in an earlier run
+        return checkpoint.load(final_path)["summary"]
+    pretrain = stage == "pretrain"
+    task = cfg.task if pretrain else OmegaConf.load(_config_dir() / "task" / f"{cfg.finetune_task}.yaml")
+    total = int(p.pretrain_frames if pretrain else p.finetune_frames)
+    seed = int(cfg.seed) + STAGE_NAMES.index(stage) * 1000
+
+    torch.manual_seed(seed)
+    env = build_env(cfg, task, sound=pretrain, seed=seed)
+    action_dim = env.action_spec.shape[-1]
+    modules = make_agent_modules(action_dim, p.encoder, in_channels=env.observation_spec["pixels"].shape[-3],
+                                 hidden=p.hidden)
+    if snapshot is not None:  # fine-tuning from pre-training
+        state = checkpoint.load(snapshot)["modules"]
+        modules.encoder.load_state_dict(state["encoder"])
+        if stage == "finetune_full":
+            modules.actor.load_state_dict(state["actor"])
+            modules.value.load_state_dict(state["value"])
+    curiosity = build_curiosity(cfg, modules.feature_dim, action_dim) if pretrain else None
+    updater = CuriosityDDPG(modules, curiosity, stage="pretrain" if pretrain else "finetune", gamma=p.gamma,
+                            tau=p.tau, lr=p.lr, seed=seed)
+    policy = build_policy(modules)
+    rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1)
+    counters = {"frames": 0, "updates": 0, "evals": []}
+    if cfg.resume and ckpt_path.exists():
+        state = checkpoint.load(ckpt_path, rb)
+        updater.load_state_dict(state["updater"])
+        updater.optimizer.load_state_dict(state["optimizer"])
+        counters = state["counters"]
+        checkpoint.set_rng_state(state["rng"])
+        truncate_csv_logs(run_dir, stage, counters["frames"])
+    loggers = build_loggers(cfg, run_dir, stage)
+
+    def log(name: str, value: float) -> None:
+        for logger in loggers:
+            logger.log_scalar(name, float(value), step=counters["frames"])
+
+    def save(path: Path, summary: dict | None = None) -> None:
+        modules_state = {"encoder": modules.encoder.state_dict(), "actor": modules.actor.state_dict(),
+                         "value": modules.value.state_dict()}
+        checkpoint.save_atomic(path, {
+            "frames": counters["frames"], "counters": counters, "updater": updater.state_dict(),
+            "optimizer": updater.optimizer.state_dict(), "modules": modules_state, "rng": checkpoint.rng_state(),
+            "config": OmegaConf.to_container(cfg, resolve=True), "summary": summary,
+        }, rb if summary is None else None)
+
+    remaining = total - counters["frames"]
+    eval_env = build_env(cfg, task, sound=False, seed=seed + 500)
+    if remaining > 0:
+        # A resumed stage restarts its episodes: the seed moves on with the frames already done.
+        env.set_seed(seed + counters["frames"])
+        kwargs = dict(frames_per_batch=int(p.frames_per_batch), total_frames=remaining,
+                      init_random_frames=max(0, int(p.init_random_frames) - counters["frames"]),
+                      auto_register_policy_transforms=False)
+        if cfg.collector.workers > 0:
+            env.close()
+            make = _EnvFactory(cfg, task, pretrain, seed + counters["frames"])
+            collector = MultiSyncCollector([make] * int(cfg.collector.workers), policy, **kwargs)
+        else:
+            collector = Collector(env, policy, **kwargs)
+        bar = tqdm(total=total, initial=counters["frames"], desc=stage, disable=not cfg.progress, unit="frames")
+        t0, f0 = time.perf_counter(), counters["frames"]
+        for data in collector:
+            rb.extend(data.select(*REPLAY_KEYS, strict=False))
+            counters["frames"] += data.numel()
+            done = data["next", "done"].squeeze(-1)
+            for ret, ok in zip(data["next", "episode_reward"][done].flatten().tolist(),
+                               data["next", "success"][done].flatten().tolist()):
+                log("train/episode_reward", ret)
+                log("train/success", float(ok))
+            if counters["frames"] >= p.init_random_frames and len(rb) >= p.batch_size:
+                metrics = [updater(rb.sample()) for _ in range(max(1, data.numel() // int(p.update_every)))]
+                counters["updates"] += len(metrics)
+                for key in metrics[0].keys():
+                    log(f"train/{key}", torch.stack([m[key] for m in metrics]).mean())
+            frames = counters["frames"]
+            if frames // p.eval_every > (frames - data.numel()) // p.eval_every or frames >= total:
+                ret, success = evaluate(eval_env, policy, int(p.eval_episodes))
+                counters["evals"].append((frames, ret, success))
+                log("eval/return", ret)
+                log("eval/success", success)
+            fps = (frames - f0) / (time.perf_counter() - t0)
+            log("train/fps", fps)
+            bar.update(data.numel())
+            bar.set_postfix(fps=f"{fps:.0f}", eval=f"{counters['evals'][-1][1]:.2f}" if counters["evals"] else "-")
+            if frames // p.checkpoint_every > (frames - data.numel()) // p.checkpoint_every and frames < total:
+                save(ckpt_path)
+        bar.close()
+        collector.shutdown()
+    evals = counters["evals"] or [(counters["frames"], *evaluate(eval_env, policy, int(p.eval_episodes)))]
+    summary = {"frames": counters["frames"], "updates": counters["updates"],
+               "final_return": evals[-1][1], "final_success": evals[-1][2],
+               "best_return": max(e[1] for e in evals), "best_success": max(e[2] for e in evals)}
+    save(final_path, summary)
+    env.close()
+    eval_env.close()
+    return summary
+
+
+class _EnvFactory:
+    """A picklable env constructor for MultiSyncCollector workers."""
+
+    def __init__(self, cfg: DictConfig, task: DictConfig, sound: bool, seed: int):
+        self.cfg, self.task, self.sound, self.seed = cfg, task, sound, seed
+
+    def __call__(self):
+        return build_env(self.cfg, self.task, self.sound, self.seed)
+
+
+def _config_dir() -> Path:
+    return Path(__file__).with_name("configs")
+
+
+# -- entry point -----------------------------------------------------------------------------------
+def stages_for(cfg: DictConfig) -> list[str]:
+    """The stages a config runs, in order."""
+    if cfg.agent.curiosity == "none":
+        return [] if cfg.stage == "pretrain" else ["finetune_scratch"]
+    if cfg.stage == "all":
+        return ["pretrain", "finetune_full", "finetune_pr"]
+    if cfg.stage == "pretrain":
+        return ["pretrain"]
+    return [f"finetune_{cfg.init}"]
+
+
+def run(cfg: DictConfig) -> dict[str, Any]:
+    """Run the stages of ``cfg``; returns the summary (also written to ``summary.json``)."""
+    check_config(cfg)
+    run_dir = Path(cfg.run_dir)
+    snapshot = Path(cfg.snapshot) if cfg.snapshot else run_dir / "checkpoints" / "pretrain_final.pt"
+    needs_snapshot = cfg.stage in ("finetune", "eval") and cfg.agent.curiosity != "none"
+    if needs_snapshot and not snapshot.exists():
+        raise ConfigError(f"stage={cfg.stage} needs a pre-training snapshot: {snapshot} does not exist; "
+                          "run stage=pretrain first or pass snapshot=<file>")
+    _check_rendering()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    summary_path = run_dir / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    if cfg.stage == "eval":
+        summary["eval"] = _eval_snapshot(cfg, snapshot)
+    for stage in stages_for(cfg):
+        uses_snapshot = stage in ("finetune_full", "finetune_pr")
+        summary[stage] = run_stage(cfg, run_dir, stage, snapshot if uses_snapshot else None)
+        summary_path.write_text(json.dumps(summary, indent=2))
+    summary_path.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def _eval_snapshot(cfg: DictConfig, snapshot: Path) -> dict[str, float]:
+    from iscm_torchrl.networks import make_agent_modules
+
+    p = cfg.preset
+    task = OmegaConf.load(_config_dir() / "task" / f"{cfg.finetune_task}.yaml")
+    env = build_env(cfg, task, sound=False, seed=int(cfg.seed) + 9000)
+    modules = make_agent_modules(env.action_spec.shape[-1], p.encoder, hidden=p.hidden)
+    state = checkpoint.load(snapshot)["modules"]
+    modules.encoder.load_state_dict(state["encoder"])
+    modules.actor.load_state_dict(state["actor"])
+    ret, success = evaluate(env, build_policy(modules), int(p.eval_episodes))
+    env.close()
+    return {"snapshot": str(snapshot), "return": ret, "success": success}
+
+
+def _check_rendering() -> None:
+    """Fail early, in one line, where SAPIEN finds no Vulkan device to render with."""
+    try:
+        import sapien
+
+        sapien.render.RenderSystem()
+    except Exception as e:  # SAPIEN raises RuntimeError("failed to find a rendering device")
+        raise ConfigError(f"no Vulkan device for rendering ({e}); run scripts/setup.sh, which installs "
+                          "Mesa's llvmpipe >= 24.3, or use a machine with a GPU driver") from None
+
+
+def main() -> None:
+    import hydra
+
+    try:
+        check_argv(sys.argv[1:], _config_dir())
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+    @hydra.main(config_path="configs", config_name="config", version_base="1.3")
+    def _main(cfg: DictConfig) -> None:
+        try:
+            summary = run(cfg)
+        except ConfigError as e:
+            print(f"error: {e}", file=sys.stderr)
+            raise SystemExit(2) from None
+        print(json.dumps(summary, indent=2))
+
+    _main()
+
+
+if __name__ == "__main__":
+    main()

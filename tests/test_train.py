@@ -1,0 +1,135 @@
+"""The trainer end to end: smoke runs of every agent, resume after SIGKILL, bad input, configs."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_module
+
+from iscm_torchrl.train import stages_for
+
+PY = sys.executable
+
+
+def train(*args, cwd=None, timeout=300, env=None):
+    return subprocess.run([PY, "-m", "iscm_torchrl.train", "progress=false", *args], capture_output=True,
+                          text=True, timeout=timeout, cwd=cwd, env=env)
+
+
+def read_csv(path: Path) -> list[tuple[int, float]]:
+    return [(int(a), float(b)) for a, b in (ln.split(",") for ln in path.read_text().splitlines() if ln)]
+
+
+@pytest.mark.parametrize("agent", ["iscm", "iscm_reg", "icm", "ddpg"])
+def test_smoke_preset_end_to_end(agent, tmp_path):
+    run_dir = tmp_path / "run"
+    r = train(f"agent={agent}", "preset=smoke", f"run_dir={run_dir}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    stages = ["finetune_scratch"] if agent == "ddpg" else ["pretrain", "finetune_full", "finetune_pr"]
+    assert sorted(summary) == sorted(stages)
+    for stage in stages:
+        frames = 300 if stage == "pretrain" else 200
+        assert summary[stage]["frames"] == frames
+        assert summary[stage]["updates"] > 0
+        assert (run_dir / "checkpoints" / f"{stage}_final.pt").exists()
+        assert -1.0 <= summary[stage]["final_return"] <= 1.0
+    assert (run_dir / "config.yaml").exists()
+    if agent != "ddpg":
+        # Pre-training logs the extrinsic reward of every episode (6 episodes of 50 steps) but never uses it.
+        rewards = read_csv(run_dir / "logs" / "pretrain" / "scalars" / "train" / "episode_reward.csv")
+        assert len(rewards) == 6
+        assert (run_dir / "logs" / "pretrain" / "scalars" / "train" / "intrinsic_reward.csv").exists()
+    if agent.startswith("iscm"):
+        assert (run_dir / "logs" / "pretrain" / "scalars" / "train" / "loss_crossmodal.csv").exists()
+
+
+def test_resume_after_sigkill(tmp_path):
+    run_dir = tmp_path / "run"
+    args = ["agent=icm", "stage=pretrain", f"run_dir={run_dir}", "preset.pretrain_frames=600",
+            "preset.checkpoint_every=100"]
+    proc = subprocess.Popen([PY, "-m", "iscm_torchrl.train", "progress=false", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpt = run_dir / "checkpoints" / "pretrain.pt"
+    deadline = time.time() + 240
+    import torch
+
+    while time.time() < deadline:  # kill it once a checkpoint at >= 300 frames exists
+        if ckpt.exists():
+            try:
+                if torch.load(ckpt, weights_only=False)["frames"] >= 300:
+                    break
+            except Exception:
+                pass
+        time.sleep(0.5)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = torch.load(ckpt, weights_only=False)["frames"]
+    assert 300 <= killed_at < 600, "the run finished before it could be killed"
+    assert not (run_dir / "checkpoints" / "pretrain_final.pt").exists()
+
+    r = train(*args, "resume=true")
+    assert r.returncode == 0, r.stderr[-2000:]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["pretrain"]["frames"] == 600
+    logs = run_dir / "logs" / "pretrain" / "scalars" / "train"
+    steps = [s for s, _ in read_csv(logs / "fps.csv")]
+    assert steps == sorted(set(steps)), "log lines repeated after the resume"
+    assert steps[-1] == 600 and steps == list(range(50, 601, 50)), "log lines lost"
+    rewards = read_csv(logs / "episode_reward.csv")
+    assert [s for s, _ in rewards] == sorted(s for s, _ in rewards)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["task=push_out_nine"], "unknown task 'push_out_nine'; allowed: push_out_ceramic, push_out_metal"),
+    (["agent=rnd"], "unknown agent 'rnd'; allowed: ddpg, icm, iscm, iscm_reg"),
+    (["preset=huge"], "unknown preset 'huge'; allowed: cpu, paper, smoke"),
+    (["finetune_task=push_out_gold"], "unknown finetune_task 'push_out_gold'"),
+    (["preset.pretrain_frames=0"], "preset.pretrain_frames must be a positive whole number, got 0"),
+    (["preset.finetune_frames=-50"], "preset.finetune_frames must be a positive whole number, got -50"),
+    (["stage=finetune"], "stage=finetune needs a pre-training snapshot"),
+    (["stage=warmup"], "unknown stage 'warmup'; allowed: all, pretrain, finetune, eval"),
+])
+def test_bad_input_is_one_line_exit_2_and_no_run_dir(args, message, tmp_path):
+    run_dir = tmp_path / "run"
+    r = train(*args, f"run_dir={run_dir}", timeout=120)
+    assert r.returncode == 2, (r.returncode, r.stderr[-1000:])
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARNING" not in ln]
+    assert len(lines) == 1 and message in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not run_dir.exists()
+
+
+def test_no_vulkan_device_is_a_clear_error(tmp_path):
+    env = {**os.environ, "VK_ICD_FILENAMES": str(tmp_path / "none.json")}
+    r = train("agent=ddpg", f"run_dir={tmp_path / 'run'}", env=env, timeout=120)
+    assert r.returncode == 2
+    assert "no Vulkan device for rendering" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_config_composition():
+    with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        cfg = compose("config", overrides=["agent=iscm_reg", "preset=cpu", "seed=3"])
+        assert cfg.agent.mode == "regressor" and cfg.agent.alpha == 0.2 and cfg.agent.lam == 0.8
+        assert cfg.preset.encoder == "lite" and cfg.preset.hidden == 1024
+        assert cfg.run_dir == "runs/push_out_three/iscm_reg/seed3"
+        assert stages_for(cfg) == ["pretrain", "finetune_full", "finetune_pr"]
+        paper = compose("config", overrides=["preset=paper"])
+        assert paper.preset.encoder == "paper" and paper.preset.pretrain_frames == 200000
+        assert stages_for(compose("config", overrides=["agent=ddpg"])) == ["finetune_scratch"]
+        assert stages_for(compose("config", overrides=["stage=finetune", "init=pr"])) == ["finetune_pr"]
+
+
+def test_hydra_multirun_runs_locally(tmp_path):
+    r = subprocess.run([PY, "-m", "iscm_torchrl.train", "-m", "agent=ddpg", "seed=0,1", "progress=false",
+                        f"run_dir={tmp_path}/" + "${agent.name}_${seed}", f"hydra.sweep.dir={tmp_path}/sweep"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for seed in (0, 1):
+        assert json.loads((tmp_path / f"ddpg_{seed}" / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
