@@ -35,7 +35,7 @@ def make_batch(b: int, seed: int = 0) -> TensorDict:
                        ("next", "pixels"): px(), ("next", "reward"): torch.randn(b, 1, generator=g),
                        ("next", "done"): torch.zeros(b, 1, dtype=torch.bool),
                        ("next", "terminated"): torch.zeros(b, 1, dtype=torch.bool),
-                       ("next", "steps_to_next_obs"): torch.full((b, 1), 2)}, batch_size=[b])
+                       "steps_to_next_obs": torch.full((b, 1), 2)}, batch_size=[b])
 
 
 class PlainUpdate:
@@ -74,7 +74,7 @@ class PlainUpdate:
         with torch.no_grad():
             next_q = self.critic_target(h2, self.actor(h2)).squeeze(-1)
             not_done = 1.0 - batch["next", "terminated"].float().squeeze(-1)
-            discount = self.gamma ** batch["next", "steps_to_next_obs"].squeeze(-1)
+            discount = self.gamma ** batch["steps_to_next_obs"].squeeze(-1)
             target = reward.detach() + discount * not_done * next_q
         critic_loss = (self.critic(h, a).squeeze(-1) - target).square().mean()
         hd = h.detach()

@@ -31,7 +31,7 @@ def pixel_batch(b=B, seed=0):
                        ("next", "pixels"): px(), ("next", "reward"): torch.randn(b, 1, generator=g),
                        ("next", "done"): torch.zeros(b, 1, dtype=torch.bool),
                        ("next", "terminated"): torch.zeros(b, 1, dtype=torch.bool),
-                       ("next", "steps_to_next_obs"): torch.full((b, 1), 2)}, batch_size=[b])
+                       "steps_to_next_obs": torch.full((b, 1), 2)}, batch_size=[b])
 
 
 def agent(stage="pretrain", curiosity="iscm", seed=0, **kw):
@@ -232,3 +232,16 @@ def test_one_encoder_pass_with_gradient_per_update():
     up.losses(pixel_batch())
     hook.remove()
     assert calls == [False, True]  # next features without gradient, then the batch's, once
+
+
+def test_td_target_discounts_by_gamma_to_the_n():
+    """n-step batches (steps_to_next_obs = n) bootstrap with gamma ** n."""
+    up = agent(stage="finetune", curiosity=None, gamma=0.9)
+    batch = pixel_batch()
+    td = batch.clone(False)
+    with torch.no_grad():
+        td["next", "features"] = up.encoder.encoder(td["next", "pixels"])
+        one = up.ddpg.value_estimator.value_estimate(td.clone(False).set("steps_to_next_obs", torch.ones(B, 1, dtype=torch.long)))
+        two = up.ddpg.value_estimator.value_estimate(td)
+        reward = td["next", "reward"]
+    assert torch.allclose((two - reward), 0.9 * (one - reward), atol=1e-5)

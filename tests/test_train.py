@@ -49,9 +49,16 @@ def test_smoke_preset_end_to_end(agent, tmp_path):
         assert (run_dir / "logs" / "pretrain" / "scalars" / "train" / "loss_crossmodal.csv").exists()
 
 
+def test_multisync_collector_with_two_workers(tmp_path):
+    run_dir = tmp_path / "run"
+    r = train("agent=ddpg", "preset=smoke", "collector.workers=2", f"run_dir={run_dir}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads((run_dir / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
+
+
 def test_resume_after_sigkill(tmp_path):
     run_dir = tmp_path / "run"
-    args = ["agent=icm", "stage=pretrain", f"run_dir={run_dir}", "preset.pretrain_frames=600",
+    args = ["agent=icm", "preset=smoke", "stage=pretrain", f"run_dir={run_dir}", "preset.pretrain_frames=600",
             "preset.checkpoint_every=100"]
     proc = subprocess.Popen([PY, "-m", "iscm_torchrl.train", "progress=false", *args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -97,7 +104,7 @@ def test_resume_after_sigkill(tmp_path):
 ])
 def test_bad_input_is_one_line_exit_2_and_no_run_dir(args, message, tmp_path):
     run_dir = tmp_path / "run"
-    r = train(*args, f"run_dir={run_dir}", timeout=120)
+    r = train("preset=smoke", *args, f"run_dir={run_dir}", timeout=120)
     assert r.returncode == 2, (r.returncode, r.stderr[-1000:])
     lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARNING" not in ln]
     assert len(lines) == 1 and message in lines[0], r.stderr
@@ -107,7 +114,7 @@ def test_bad_input_is_one_line_exit_2_and_no_run_dir(args, message, tmp_path):
 
 def test_no_vulkan_device_is_a_clear_error(tmp_path):
     env = {**os.environ, "VK_ICD_FILENAMES": str(tmp_path / "none.json")}
-    r = train("agent=ddpg", f"run_dir={tmp_path / 'run'}", env=env, timeout=120)
+    r = train("agent=ddpg", "preset=smoke", f"run_dir={tmp_path / 'run'}", env=env, timeout=120)
     assert r.returncode == 2
     assert "no Vulkan device for rendering" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "run").exists()
@@ -115,6 +122,7 @@ def test_no_vulkan_device_is_a_clear_error(tmp_path):
 
 def test_config_composition():
     with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        assert compose("config").preset.name == "cpu"  # the default
         cfg = compose("config", overrides=["agent=iscm_reg", "preset=cpu", "seed=3"])
         assert cfg.agent.mode == "regressor" and cfg.agent.alpha == 0.2 and cfg.agent.lam == 0.8
         assert cfg.preset.encoder == "lite" and cfg.preset.hidden == 1024
@@ -127,7 +135,7 @@ def test_config_composition():
 
 
 def test_hydra_multirun_runs_locally(tmp_path):
-    r = subprocess.run([PY, "-m", "iscm_torchrl.train", "-m", "agent=ddpg", "seed=0,1", "progress=false",
+    r = subprocess.run([PY, "-m", "iscm_torchrl.train", "-m", "agent=ddpg", "preset=smoke", "seed=0,1", "progress=false",
                         f"run_dir={tmp_path}/" + "${agent.name}_${seed}", f"hydra.sweep.dir={tmp_path}/sweep"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]

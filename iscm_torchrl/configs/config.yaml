@@ -2,7 +2,7 @@
 defaults:
   - task: push_out_three       # pre-training task (with sound)
   - agent: iscm                # iscm | iscm_reg | icm | ddpg
-  - preset: smoke              # smoke | cpu | paper
+  - preset: cpu                # smoke (a minute) | cpu (about an hour here) | paper (GPU)
   - _self_
   - override hydra/job_logging: disabled
 

@@ -1,9 +1,10 @@
-# A reduced-scale study on 2 CPU cores: one pre-train plus two fine-tunes in about an hour.
+# A reduced-scale study on 2 CPU cores: one pre-train plus two fine-tunes in about an hour
+# (lite encoder, the reference's 1024-wide MLPs, batch 128, one update every 2 frames).
 name: cpu
 encoder: lite
 hidden: 1024
-pretrain_frames: 12000
-finetune_frames: 6000
+pretrain_frames: 20000
+finetune_frames: 10000
 init_random_frames: 1000
 frames_per_batch: 200
 update_every: 2
