@@ -205,44 +205,48 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
         bar = tqdm(total=total, initial=counters["frames"], desc=stage, disable=not cfg.progress, unit="frames")
         t0, f0 = time.perf_counter(), counters["frames"]
         timing = counters.setdefault("seconds", {"collect": 0.0, "update": 0.0, "eval": 0.0, "checkpoint": 0.0})
-        tick = time.perf_counter()
-        for data in collector:
-            timing["collect"] += time.perf_counter() - tick
-            rb.extend(data.select(*REPLAY_KEYS, strict=False))
-            counters["frames"] += data.numel()
-            done = data["next", "done"].squeeze(-1)
-            for ret, ok in zip(data["next", "episode_reward"][done].flatten().tolist(),
-                               data["next", "success"][done].flatten().tolist()):
-                log("train/episode_reward", ret)
-                log("train/success", float(ok))
+        try:
             tick = time.perf_counter()
-            if counters["frames"] >= p.init_random_frames and len(rb) >= p.batch_size:
-                metrics = [updater(rb.sample()) for _ in range(max(1, data.numel() // int(p.update_every)))]
-                counters["updates"] += len(metrics)
-                for key in metrics[0].keys():
-                    log(f"train/{key}", torch.stack([m[key] for m in metrics]).mean())
-                if cfg.collector.workers > 0:  # the workers' policy copies
-                    collector.update_policy_weights_()
-            timing["update"] += time.perf_counter() - tick
-            frames = counters["frames"]
-            if frames // p.eval_every > (frames - data.numel()) // p.eval_every or frames >= total:
+            for data in collector:
+                timing["collect"] += time.perf_counter() - tick
+                if data.ndim > 2:  # MultiSyncCollector: [workers, envs, time] -> [workers * envs, time]
+                    data = data.flatten(0, -2)
+                rb.extend(data.select(*REPLAY_KEYS, strict=False))
+                counters["frames"] += data.numel()
+                done = data["next", "done"].squeeze(-1)
+                for ret, ok in zip(data["next", "episode_reward"][done].flatten().tolist(),
+                                   data["next", "success"][done].flatten().tolist()):
+                    log("train/episode_reward", ret)
+                    log("train/success", float(ok))
                 tick = time.perf_counter()
-                ret, success = evaluate(eval_env, policy, int(p.eval_episodes))
-                timing["eval"] += time.perf_counter() - tick
-                counters["evals"].append((frames, ret, success))
-                log("eval/return", ret)
-                log("eval/success", success)
-            fps = (frames - f0) / (time.perf_counter() - t0)
-            log("train/fps", fps)
-            bar.update(data.numel())
-            bar.set_postfix(fps=f"{fps:.0f}", eval=f"{counters['evals'][-1][1]:.2f}" if counters["evals"] else "-")
-            if frames // p.checkpoint_every > (frames - data.numel()) // p.checkpoint_every and frames < total:
+                if counters["frames"] >= p.init_random_frames and len(rb) >= p.batch_size:
+                    metrics = [updater(rb.sample()) for _ in range(max(1, data.numel() // int(p.update_every)))]
+                    counters["updates"] += len(metrics)
+                    for key in metrics[0].keys():
+                        log(f"train/{key}", torch.stack([m[key] for m in metrics]).mean())
+                    if cfg.collector.workers > 0:  # the workers' policy copies
+                        collector.update_policy_weights_()
+                timing["update"] += time.perf_counter() - tick
+                frames = counters["frames"]
+                if frames // p.eval_every > (frames - data.numel()) // p.eval_every or frames >= total:
+                    tick = time.perf_counter()
+                    ret, success = evaluate(eval_env, policy, int(p.eval_episodes))
+                    timing["eval"] += time.perf_counter() - tick
+                    counters["evals"].append((frames, ret, success))
+                    log("eval/return", ret)
+                    log("eval/success", success)
+                fps = (frames - f0) / (time.perf_counter() - t0)
+                log("train/fps", fps)
+                bar.update(data.numel())
+                bar.set_postfix(fps=f"{fps:.0f}", eval=f"{counters['evals'][-1][1]:.2f}" if counters["evals"] else "-")
+                if frames // p.checkpoint_every > (frames - data.numel()) // p.checkpoint_every and frames < total:
+                    tick = time.perf_counter()
+                    save(ckpt_path)
+                    timing["checkpoint"] += time.perf_counter() - tick
                 tick = time.perf_counter()
-                save(ckpt_path)
-                timing["checkpoint"] += time.perf_counter() - tick
-            tick = time.perf_counter()
-        bar.close()
-        collector.shutdown()
+        finally:
+            bar.close()
+            collector.shutdown()
     evals = counters["evals"] or [(counters["frames"], *evaluate(eval_env, policy, int(p.eval_episodes)))]
     summary = {"frames": counters["frames"], "updates": counters["updates"],
                "seconds": {k: round(v, 1) for k, v in counters.get("seconds", {}).items()},
