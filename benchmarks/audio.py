@@ -17,7 +17,6 @@ With CUDA, the batched row is repeated on the GPU with 4,096 envs.
 from __future__ import annotations
 
 import argparse
-import platform
 import time
 
 import torch
@@ -27,6 +26,8 @@ from torchrl.envs import Compose
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.tasks.scripted import scripted_policy
 from iscm_torchrl.transforms import IMPULSE_KEYS, sound_transforms
+
+from _report import print_table
 
 
 def _per_call(fn, repeats: int) -> float:
@@ -116,12 +117,9 @@ def main() -> None:
 
         rows.append((f"sound transforms, {n} envs batched", f"{device} x{n}", _per_call(call, 20) / n, None))
 
-    print(f"machine: {platform.machine()}, {torch.get_num_threads()} torch threads, torch {torch.__version__}")
-    print("| what | where | time per env step | env-steps/s | share of the env step |")
-    print("|---|---|---:|---:|---:|")
-    for name, where, sec, share in rows:
-        share_s = "" if share is None else f"{100 * share:.1f}%"
-        print(f"| {name} | {where} | {sec * 1e6:,.1f} us | {1 / sec:,.0f} | {share_s} |")
+    print_table("", ["what", "where", "time per env step", "env-steps/s", "share of the env step"],
+                [[name, where, f"{sec * 1e6:,.1f} us", f"{1 / sec:,.0f}", "" if share is None else f"{100 * share:.1f}%"]
+                 for name, where, sec, share in rows], numeric_from=2)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ added. Prints a markdown table.
 from __future__ import annotations
 
 import argparse
-import platform
 import statistics
 import time
 
@@ -20,6 +19,8 @@ import torch
 
 import iscm_torchrl.tasks  # noqa: F401
 from iscm_torchrl.envs import make_env
+
+from _report import print_table
 
 
 def _time_gym(env, steps: int) -> float:
@@ -85,12 +86,8 @@ def main() -> None:
         results.append((name, where, statistics.median(rates)))
 
     base = results[0][2]
-    print(f"machine: {platform.processor() or platform.machine()}, {torch.get_num_threads()} torch threads, "
-          f"torch {torch.__version__}")
-    print("| env | sim | env steps/s | vs PushCube rgb |")
-    print("|---|---|---:|---:|")
-    for name, where, rate in results:
-        print(f"| {name} | {where} | {rate:,.0f} | {rate / base:.1f}x |")
+    print_table("", ["env", "sim", "env steps/s", "vs PushCube rgb"],
+                [[name, where, f"{rate:,.0f}", f"{rate / base:.1f}x"] for name, where, rate in results], numeric_from=2)
 
 
 if __name__ == "__main__":

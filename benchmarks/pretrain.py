@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import tempfile
 import time
 
@@ -22,6 +21,8 @@ from hydra import compose, initialize_config_module
 
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.train import run
+
+from _report import print_table
 
 
 def _env_step(sound: bool, steps: int = 300) -> float:
@@ -52,16 +53,12 @@ def main() -> None:
         wall = time.perf_counter() - t
     sec = summary["seconds"]
     with_sound, without = _env_step(True), _env_step(False)
-    print(f"machine: {platform.machine()}, {torch.get_num_threads()} torch threads; agent {args.agent}, preset cpu, "
-          f"{summary['frames']} frames ({cfg.preset.init_random_frames} random), {summary['updates']} updates "
-          f"of batch {cfg.preset.batch_size}")
-    print("| part | seconds | share |")
-    print("|---|---:|---:|")
     total = sum(sec.values())
-    for part, s in sec.items():
-        print(f"| {part} | {s:.1f} | {100 * s / total:.0f}% |")
+    rows = [[part, f"{s:.1f}", f"{100 * s / total:.0f}%"] for part, s in sec.items()]
+    rows.append(["whole stage (wall, incl. start-up)", f"{wall:.1f}", ""])
+    print_table(f"agent {args.agent}, preset cpu, {summary['frames']} frames ({cfg.preset.init_random_frames} random), "
+                f"{summary['updates']} updates of batch {cfg.preset.batch_size}", ["part", "seconds", "share"], rows)
     learn = summary["frames"] - cfg.preset.init_random_frames
-    print(f"| whole stage (wall, incl. start-up) | {wall:.1f} | |")
     print(f"\nframes/s: {summary['frames'] / total:.1f} overall; "
           f"{learn / (sec['update'] + sec['collect'] * learn / summary['frames']):.1f} once updates run")
     print(f"env step (TorchRL, 3 frames stacked): {1e3 * with_sound:.2f} ms with sound, {1e3 * without:.2f} ms "

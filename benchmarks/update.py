@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import platform
 import time
 
 import torch
@@ -23,6 +22,8 @@ from torch.func import functional_call
 
 from iscm_torchrl.networks import RandomShift, make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss
+
+from _report import print_table
 
 A = 4
 
@@ -119,12 +120,9 @@ def main() -> None:
             r_plain.append(_rate(plain, batch, args.updates))
             r_ours.append(_rate(ours, batch, args.updates))
         rows.append((name, max(r_ours), max(r_plain)))
-    print(f"machine: {platform.machine()}, {torch.get_num_threads()} torch threads, torch {torch.__version__}; "
-          f"encoder {args.encoder}, batch {args.batch}")
-    print("| update | TorchRL (updates/s) | plain PyTorch (updates/s) | ratio |")
-    print("|---|---:|---:|---:|")
-    for name, ours_rate, plain_rate in rows:
-        print(f"| {name} | {ours_rate:.2f} | {plain_rate:.2f} | {ours_rate / plain_rate:.2f} |")
+    print_table(f"encoder {args.encoder}, batch {args.batch}",
+                ["update", "TorchRL (updates/s)", "plain PyTorch (updates/s)", "ratio"],
+                [[name, f"{o:.2f}", f"{p:.2f}", f"{o / p:.2f}"] for name, o, p in rows])
 
 
 if __name__ == "__main__":
