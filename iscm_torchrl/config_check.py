@@ -6,8 +6,11 @@ half-made run behind; ``iscm_torchrl.train`` prints ``error: <message>`` and exi
 
 from __future__ import annotations
 
+import importlib.util
 import re
 from pathlib import Path
+
+import torch
 
 from omegaconf import DictConfig
 
@@ -66,5 +69,13 @@ def check_config(cfg: DictConfig) -> None:
                               f"({cfg.preset.frames_per_batch})")
     if not isinstance(cfg.collector.workers, int) or cfg.collector.workers < 0:
         raise ConfigError(f"collector.workers must be a whole number >= 0, got {cfg.collector.workers!r}")
+    for name, package in (("tensorboard", "tensorboard"), ("wandb", "wandb")):
+        if cfg.logger[name] and importlib.util.find_spec(package) is None:
+            raise ConfigError(f"logger.{name}=true needs the {package} package: pip install {package}")
+    if not isinstance(cfg.env.num_envs, int) or cfg.env.num_envs < 1:
+        raise ConfigError(f"env.num_envs must be a whole number >= 1, got {cfg.env.num_envs!r}")
+    if cfg.env.num_envs > 1 and not torch.cuda.is_available():
+        raise ConfigError(f"env.num_envs={cfg.env.num_envs} needs ManiSkill's GPU simulator and CUDA, which this "
+                          "machine lacks; use env.num_envs=1")
     if cfg.preset.encoder not in ("paper", "lite"):
         raise ConfigError(f"unknown preset.encoder {cfg.preset.encoder!r}; allowed: paper, lite")

@@ -46,7 +46,8 @@ def build_env(cfg: DictConfig, task: DictConfig, sound: bool, seed: int):
 
     from iscm_torchrl.envs import make_env
 
-    env = make_env(task.env_id, sound=sound, seed=seed, control_mode=task.control_mode)
+    env = make_env(task.env_id, sound=sound, seed=seed, control_mode=task.control_mode,
+                   num_envs=int(cfg.env.num_envs), device=cfg.env.device)
     env.append_transform(RewardSum())
     return env
 

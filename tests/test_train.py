@@ -101,6 +101,7 @@ def test_resume_after_sigkill(tmp_path):
     (["preset.finetune_frames=-50"], "preset.finetune_frames must be a positive whole number, got -50"),
     (["stage=finetune"], "stage=finetune needs a pre-training snapshot"),
     (["stage=warmup"], "unknown stage 'warmup'; allowed: all, pretrain, finetune, eval"),
+    (["env.num_envs=0"], "env.num_envs must be a whole number >= 1, got 0"),
 ])
 def test_bad_input_is_one_line_exit_2_and_no_run_dir(args, message, tmp_path):
     run_dir = tmp_path / "run"

@@ -18,6 +18,9 @@ logger:
   wandb: false                 # offline unless WANDB_MODE says otherwise
 collector:
   workers: 0                   # >0: MultiSyncCollector with that many worker processes
+env:
+  num_envs: 1                  # >1: ManiSkill's GPU simulator (physx_cuda), needs CUDA
+  device: null                 # cpu | cuda; default: cuda when num_envs > 1
 progress: true                 # tqdm bar
 
 hydra:
