@@ -77,5 +77,22 @@ def check_config(cfg: DictConfig) -> None:
     if cfg.env.num_envs > 1 and not torch.cuda.is_available():
         raise ConfigError(f"env.num_envs={cfg.env.num_envs} needs ManiSkill's GPU simulator and CUDA, which this "
                           "machine lacks; use env.num_envs=1")
+    agent = cfg.agent
+    if agent.curiosity not in ("iscm", "icm", "none"):
+        raise ConfigError(f"unknown agent.curiosity {agent.curiosity!r}; allowed: iscm, icm, none")
+    if agent.curiosity == "iscm" and agent.mode not in ("discriminator", "regressor"):
+        raise ConfigError(f"unknown agent.mode {agent.mode!r}; allowed: discriminator, regressor")
+    for key in ("alpha", "beta", "lam"):
+        if key in agent and not 0.0 <= agent[key] <= 1.0:
+            raise ConfigError(f"agent.{key} must be in [0, 1], got {agent[key]!r}")
+    for key in ("omega", "eps"):
+        if key in agent and not agent[key] > 0:
+            raise ConfigError(f"agent.{key} must be positive, got {agent[key]!r}")
+    if not 0.0 < cfg.preset.gamma <= 1.0:
+        raise ConfigError(f"preset.gamma must be in (0, 1], got {cfg.preset.gamma!r}")
+    if not 0.0 < cfg.preset.tau <= 1.0:
+        raise ConfigError(f"preset.tau must be in (0, 1], got {cfg.preset.tau!r}")
+    if not cfg.preset.lr > 0:
+        raise ConfigError(f"preset.lr must be positive, got {cfg.preset.lr!r}")
     if cfg.preset.encoder not in ("paper", "lite"):
         raise ConfigError(f"unknown preset.encoder {cfg.preset.encoder!r}; allowed: paper, lite")

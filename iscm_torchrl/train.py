@@ -21,7 +21,8 @@ pre-training), ``train/success``, ``train/<loss or metric>`` (means over the upd
 from __future__ import annotations
 
 import json
-import math
+import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -78,18 +79,22 @@ class ExplorationNoise(torch.nn.Module):
 
 
 def build_policy(modules):
+    """Encoder, actor and exploration noise for acting. The encoder here always encodes: rollouts
+    carry the previous step's ``features`` over, which SharedEncoder would take as given."""
     from tensordict.nn import TensorDictModule, TensorDictSequential
 
+    encode = TensorDictModule(modules.encoder.encoder, in_keys=modules.encoder.in_keys, out_keys=modules.encoder.out_keys)
     noise = TensorDictModule(ExplorationNoise(), in_keys=["action"], out_keys=["action"])
-    return TensorDictSequential(modules.encoder, modules.actor, noise)
+    return TensorDictSequential(encode, modules.actor, noise)
 
 
-def build_replay_buffer(cfg: DictConfig, ndim: int):
+def build_replay_buffer(cfg: DictConfig, ndim: int, device: torch.device | str = "cpu"):
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
     from torchrl.envs import MultiStepTransform
 
     p = cfg.preset
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(p.buffer_size, ndim=ndim), batch_size=p.batch_size,
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(p.buffer_size, ndim=ndim, device=device),
+                                  batch_size=p.batch_size,
                                   transform=MultiStepTransform(n_steps=p.n_step, gamma=p.gamma))
 
 
@@ -113,7 +118,7 @@ def build_loggers(cfg: DictConfig, run_dir: Path, stage: str) -> list:
 
 def truncate_csv_logs(run_dir: Path, stage: str, frames: int) -> None:
     """Drop log lines after ``frames`` (logged after the checkpoint a run resumes from)."""
-    for f in (run_dir / "logs" / stage / "scalars").glob("*.csv"):
+    for f in (run_dir / "logs" / stage / "scalars").rglob("*.csv"):
         lines = [ln for ln in f.read_text().splitlines() if ln and int(float(ln.split(",")[0])) <= frames]
         f.write_text("".join(ln + "\n" for ln in lines))
 
@@ -162,10 +167,14 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
             modules.actor.load_state_dict(state["actor"])
             modules.value.load_state_dict(state["value"])
     curiosity = build_curiosity(cfg, modules.feature_dim, action_dim) if pretrain else None
+    device = env.device
+    for m in (modules.encoder, modules.actor, modules.value, curiosity):
+        if m is not None:
+            m.to(device)
     updater = CuriosityDDPG(modules, curiosity, stage="pretrain" if pretrain else "finetune", gamma=p.gamma,
                             tau=p.tau, lr=p.lr, seed=seed)
     policy = build_policy(modules)
-    rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1)
+    rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1, device=device)
     counters = {"frames": 0, "updates": 0, "evals": []}
     if cfg.resume and ckpt_path.exists():
         state = checkpoint.load(ckpt_path, rb)
@@ -173,6 +182,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
         updater.optimizer.load_state_dict(state["optimizer"])
         counters = state["counters"]
         checkpoint.set_rng_state(state["rng"])
+        updater.generator.set_state(state["augment_rng"])
         truncate_csv_logs(run_dir, stage, counters["frames"])
     loggers = build_loggers(cfg, run_dir, stage)
 
@@ -186,6 +196,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
         checkpoint.save_atomic(path, {
             "frames": counters["frames"], "counters": counters, "updater": updater.state_dict(),
             "optimizer": updater.optimizer.state_dict(), "modules": modules_state, "rng": checkpoint.rng_state(),
+            "augment_rng": updater.generator.get_state(),
             "config": OmegaConf.to_container(cfg, resolve=True), "summary": summary,
         }, rb if summary is None else None)
 
@@ -201,6 +212,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
             env.close()
             make = _EnvFactory(cfg, task, pretrain, seed + counters["frames"])
             collector = MultiSyncCollector([make] * int(cfg.collector.workers), policy, **kwargs)
+            collector.set_seed(seed + counters["frames"])  # a different seed for each worker
         else:
             collector = Collector(env, policy, **kwargs)
         bar = tqdm(total=total, initial=counters["frames"], desc=stage, disable=not cfg.progress, unit="frames")
@@ -254,6 +266,8 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
                "final_return": evals[-1][1], "final_success": evals[-1][2],
                "best_return": max(e[1] for e in evals), "best_success": max(e[2] for e in evals)}
     save(final_path, summary)
+    for stale in [ckpt_path, *ckpt_dir.glob(f"{stage}.rb*")]:  # the periodic checkpoint is superseded
+        shutil.rmtree(stale, ignore_errors=True) if stale.is_dir() else stale.unlink(missing_ok=True)
     env.close()
     eval_env.close()
     return summary
@@ -294,6 +308,9 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if needs_snapshot and not snapshot.exists():
         raise ConfigError(f"stage={cfg.stage} needs a pre-training snapshot: {snapshot} does not exist; "
                           "run stage=pretrain first or pass snapshot=<file>")
+    if not cfg.resume and (run_dir / "config.yaml").exists():
+        raise ConfigError(f"run_dir {run_dir} holds a run already; continue it with resume=true or pick another "
+                          "run_dir")
     _check_rendering()
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
@@ -304,9 +321,15 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     for stage in stages_for(cfg):
         uses_snapshot = stage in ("finetune_full", "finetune_pr")
         summary[stage] = run_stage(cfg, run_dir, stage, snapshot if uses_snapshot else None)
-        summary_path.write_text(json.dumps(summary, indent=2))
-    summary_path.write_text(json.dumps(summary, indent=2))
+        _write_atomic(summary_path, json.dumps(summary, indent=2))
+    _write_atomic(summary_path, json.dumps(summary, indent=2))
     return summary
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
 def _eval_snapshot(cfg: DictConfig, snapshot: Path) -> dict[str, float]:

@@ -102,6 +102,8 @@ def test_resume_after_sigkill(tmp_path):
     (["stage=finetune"], "stage=finetune needs a pre-training snapshot"),
     (["stage=warmup"], "unknown stage 'warmup'; allowed: all, pretrain, finetune, eval"),
     (["env.num_envs=0"], "env.num_envs must be a whole number >= 1, got 0"),
+    (["agent.lam=1.5"], "agent.lam must be in [0, 1], got 1.5"),
+    (["preset.lr=-1"], "preset.lr must be positive, got -1"),
 ])
 def test_bad_input_is_one_line_exit_2_and_no_run_dir(args, message, tmp_path):
     run_dir = tmp_path / "run"
@@ -142,3 +144,29 @@ def test_hydra_multirun_runs_locally(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     for seed in (0, 1):
         assert json.loads((tmp_path / f"ddpg_{seed}" / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
+
+
+def test_an_existing_run_is_not_overwritten_without_resume(tmp_path):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text("stage: all\n")
+    r = train("preset=smoke", f"run_dir={run_dir}", timeout=120)
+    assert r.returncode == 2 and "holds a run already; continue it with resume=true" in r.stderr
+    assert sorted(p.name for p in run_dir.iterdir()) == ["config.yaml"]
+
+
+def test_the_acting_policy_encodes_every_step():
+    """Rollouts carry the previous features over: the policy must encode the new pixels anyway."""
+    import torch
+    from tensordict import TensorDict
+
+    from iscm_torchrl.networks import make_agent_modules
+    from iscm_torchrl.train import build_policy
+
+    modules = make_agent_modules(4, "lite", hidden=16)
+    policy = build_policy(modules)
+    stale = TensorDict({"pixels": torch.randint(0, 256, (1, 9, 84, 84), dtype=torch.uint8),
+                        "features": torch.zeros(1, modules.feature_dim)}, batch_size=[1])
+    out = policy(stale)
+    assert not torch.equal(out["features"], torch.zeros(1, modules.feature_dim))
+    assert torch.allclose(out["features"], modules.encoder.encoder(stale["pixels"]))

@@ -81,14 +81,14 @@ class CuriosityDDPG(nn.Module):
                 params.append(p)
         self.optimizer = torch.optim.RAdam(params, lr=lr)
         self.shift = RandomShift(4) if augment else None
-        self._generator = torch.Generator().manual_seed(seed)
+        self.generator = torch.Generator().manual_seed(seed)  # the augmentation's shifts (checkpointed)
 
     def _augment(self, pixels: torch.Tensor) -> torch.Tensor:
         if self.shift is None:
             return pixels
-        if self._generator.device != pixels.device:
-            self._generator = torch.Generator(device=pixels.device).manual_seed(int(self._generator.initial_seed()))
-        return self.shift(pixels, self._generator)
+        if self.generator.device != pixels.device:
+            self.generator = torch.Generator(device=pixels.device).manual_seed(int(self.generator.initial_seed()))
+        return self.shift(pixels, self.generator)
 
     def losses(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
         """Steps 1-4 on ``batch`` [B]: the ``loss_*`` tensors (with their graphs) and metrics."""
