@@ -131,7 +131,7 @@ def evaluate(env, policy, episodes: int) -> tuple[float, float]:
     returns, successes = [], []
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         for _ in range(episodes):
-            td = env.rollout(env.maniskill_env.spec.max_episode_steps or 50, policy)
+            td = env.rollout(env.max_episode_steps, policy)
             returns.append(td["next", "reward"].sum().item())
             successes.append(float(td["next", "success"].any().item()))
     return sum(returns) / episodes, sum(successes) / episodes
