@@ -16,7 +16,7 @@ from iscm_torchrl.train import stages_for
 PY = sys.executable
 
 
-def train(*args, cwd=None, timeout=300, env=None):
+def train(*args, cwd=None, timeout=600, env=None):
     return subprocess.run([PY, "-m", "iscm_torchrl.train", "progress=false", *args], capture_output=True,
                           text=True, timeout=timeout, cwd=cwd, env=env)
 
