@@ -25,9 +25,10 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
+from torchrl.envs.utils import ExplorationType, exploration_type
 
 __all__ = ["ENCODER_STRIDES", "Encoder", "SharedEncoder", "Actor", "TwinCritic", "RandomShift", "AgentModules",
-           "make_agent_modules", "exploration_noise"]
+           "make_agent_modules", "exploration_noise", "ExplorationNoise"]
 
 ENCODER_STRIDES = {"paper": (2, 1, 1, 1), "lite": (2, 2, 2, 1)}
 TRUNK_DIM = 50
@@ -174,6 +175,16 @@ def exploration_noise(action: torch.Tensor, std: float = 0.2, clip: float = 0.3,
     """``action`` plus Gaussian noise of ``std``, the noise clipped to +-``clip``, the sum to [-1, 1]."""
     noise = torch.randn(action.shape, generator=generator, device=action.device, dtype=action.dtype) * std
     return (action + noise.clamp(-clip, clip)).clamp(-1.0, 1.0)
+
+
+class ExplorationNoise(nn.Module):
+    """:func:`exploration_noise` on the action, except under a deterministic exploration type
+    (TorchRL's ``set_exploration_type``, as in evaluation)."""
+
+    def forward(self, action: torch.Tensor) -> torch.Tensor:
+        if exploration_type() in (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN):
+            return action
+        return exploration_noise(action)
 
 
 @dataclass

@@ -65,23 +65,12 @@ def build_curiosity(cfg: DictConfig, feature_dim: int, action_dim: int):
     return None
 
 
-class ExplorationNoise(torch.nn.Module):
-    """Gaussian action noise (std 0.2, clipped at 0.3) except under a deterministic exploration type."""
-
-    def forward(self, action: torch.Tensor) -> torch.Tensor:
-        from torchrl.envs.utils import ExplorationType, exploration_type
-
-        from iscm_torchrl.networks import exploration_noise
-
-        if exploration_type() in (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN):
-            return action
-        return exploration_noise(action)
-
-
 def build_policy(modules):
     """Encoder, actor and exploration noise for acting. The encoder here always encodes: rollouts
     carry the previous step's ``features`` over, which SharedEncoder would take as given."""
     from tensordict.nn import TensorDictModule, TensorDictSequential
+
+    from iscm_torchrl.networks import ExplorationNoise
 
     encode = TensorDictModule(modules.encoder.encoder, in_keys=modules.encoder.in_keys, out_keys=modules.encoder.out_keys)
     noise = TensorDictModule(ExplorationNoise(), in_keys=["action"], out_keys=["action"])

@@ -7,6 +7,8 @@ rises again. The waypoints are planned from the cube positions at the start of t
 
 from __future__ import annotations
 
+import itertools
+
 import torch
 
 from .push_out import PushOutEnv
@@ -36,10 +38,10 @@ def scripted_policy(env: PushOutEnv):
     :func:`scripted_push_actions` planned from the current cube positions, then holds the last
     action. Plan it right after a reset."""
     actions = scripted_push_actions(env)
-    step = iter(range(len(actions)))
+    replay = itertools.chain(actions, itertools.repeat(actions[-1]))
 
     def policy(td):
-        return td.set("action", actions[min(next(step, len(actions) - 1), len(actions) - 1)])
+        return td.set("action", next(replay))
 
     policy.num_steps = len(actions)
     return policy
