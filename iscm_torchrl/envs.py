@@ -12,6 +12,7 @@ key                    dtype, shape                 meaning
 ``scrape``             float32 [N, C, S]            sliding speed x normal force, W
 ``material_id``        int64 [N, C]                 row of :data:`iscm_torchrl.materials.MATERIALS`
 ``mic_distance``       float32 [N, C]               cube to microphone, m
+``cube_displacement``  float32 [N, C]               xy distance from the episode's start, m
 ``success``            bool [N, 1]                  the task's success flag
 ``reward``             float32 [N, 1]
 ``done``, ``terminated``, ``truncated``  bool [N, 1]
@@ -46,6 +47,7 @@ INFO_KEYS: dict[str, tuple[str, torch.dtype]] = {
     "scrape": ("scrape", torch.float32),
     "material_id": ("material_id", torch.int64),
     "mic_distance": ("mic_distance", torch.float32),
+    "cube_displacement": ("cube_displacement", torch.float32),
 }
 
 

@@ -15,7 +15,9 @@ Run directory ``run_dir`` (default ``runs/<task>/<agent>/seed<seed>``): ``config
 Metrics (CSV names): ``train/episode_reward`` (extrinsic, every finished episode, also in
 pre-training), ``train/success``, ``train/<loss or metric>`` (means over the updates of a batch),
 ``eval/return`` and ``eval/success`` (deterministic policy, ``eval_episodes`` episodes every
-``eval_every`` frames), ``train/fps``.
+``eval_every`` frames), ``train/fps``, and per finished episode ``explore/impacts``,
+``explore/cube_displacement`` and (with sound) ``explore/sound_fraction`` (see
+:mod:`iscm_torchrl.exploration`).
 """
 
 from __future__ import annotations
@@ -131,6 +133,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     from torchrl.collectors import Collector, MultiSyncCollector
     from tqdm import tqdm
 
+    from iscm_torchrl.exploration import EpisodeStats
     from iscm_torchrl.networks import make_agent_modules
     from iscm_torchrl.objectives import CuriosityDDPG
 
@@ -207,6 +210,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
         bar = tqdm(total=total, initial=counters["frames"], desc=stage, disable=not cfg.progress, unit="frames")
         t0, f0 = time.perf_counter(), counters["frames"]
         timing = counters.setdefault("seconds", {"collect": 0.0, "update": 0.0, "eval": 0.0, "checkpoint": 0.0})
+        episode_stats = EpisodeStats()
         try:
             tick = time.perf_counter()
             for data in collector:
@@ -220,6 +224,9 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
                                    data["next", "success"][done].flatten().tolist()):
                     log("train/episode_reward", ret)
                     log("train/success", float(ok))
+                for name, values in episode_stats.update(data).items():
+                    for value in values:
+                        log(f"explore/{name}", value)
                 tick = time.perf_counter()
                 if counters["frames"] >= p.init_random_frames and len(rb) >= p.batch_size:
                     metrics = [updater(rb.sample()) for _ in range(max(1, data.numel() // int(p.update_every)))]

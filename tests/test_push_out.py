@@ -185,10 +185,17 @@ def test_microphone_distance(three_state):
 @pytest.mark.parametrize("task", ["PushOutThree-v1", *SINGLE_TASKS.values()])
 def test_scripted_push_solves_the_task(task):
     env = make(task)
-    env.reset(seed=0)
+    _, info = env.reset(seed=0)
+    assert info["cube_displacement"].max() < 1e-3  # nothing moved yet
+    start = _cube_xy(env)
     for action in scripted_push_actions(env):
         _, _, terminated, _, info = env.step(action)
         if terminated.item():
             break
     assert info["success"].item()
+    # Displacement is the xy distance from the episode's start; success needs at least the
+    # distance from inside the circle to outside it for some cube.
+    expect = torch.linalg.norm(_cube_xy(env) - start, dim=-1)
+    assert torch.allclose(info["cube_displacement"][0], expect, atol=1e-5)
+    assert info["cube_displacement"].max() > 0.05
     env.close()

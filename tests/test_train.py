@@ -45,6 +45,11 @@ def test_smoke_preset_end_to_end(agent, tmp_path):
         rewards = read_csv(run_dir / "logs" / "pretrain" / "scalars" / "train" / "episode_reward.csv")
         assert len(rewards) == 6
         assert (run_dir / "logs" / "pretrain" / "scalars" / "train" / "intrinsic_reward.csv").exists()
+        explore = run_dir / "logs" / "pretrain" / "scalars" / "explore"
+        for name in ("impacts", "cube_displacement", "sound_fraction"):  # one value per episode
+            values = [v for _, v in read_csv(explore / f"{name}.csv")]
+            assert len(values) == 6 and min(values) >= 0
+        assert max(v for _, v in read_csv(explore / "sound_fraction.csv")) <= 1
     if agent.startswith("iscm"):
         assert (run_dir / "logs" / "pretrain" / "scalars" / "train" / "loss_crossmodal.csv").exists()
 

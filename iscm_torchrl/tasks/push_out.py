@@ -17,7 +17,8 @@ steps.
 **Contact impulses.** Every step's ``info`` holds ``impact_impulse`` [N, C] (N*s, summed over the
 step's substeps) and, per substep, ``impact_impulse_substeps``, ``impact_partner`` and ``scrape``
 [N, C, S] (see :mod:`iscm_torchrl.tasks.contact_impulses`), with ``material_id`` and
-``mic_distance`` [N, C].
+``mic_distance`` [N, C], and ``cube_displacement`` [N, C] (m, each cube's xy distance from where
+the episode placed it: how far exploration moved it).
 
 Registered tasks: ``PushOutThree-v1`` (wood, metal, ceramic), ``PushOutWood-v1``,
 ``PushOutMetal-v1``, ``PushOutCeramic-v1``.
@@ -88,6 +89,7 @@ class PushOutEnv(BaseEnv):
             raise TypeError(f"{type(self).__name__} sets no cube_material_names; use a registered PushOut task")
         self.cube_materials: list[str] = list(self.cube_material_names)
         self.cubes: list[Actor] = []
+        self._cube_start_xy: torch.Tensor | None = None  # [N, C, 2], m, set at each episode's start
         super().__init__(*args, robot_uids=robot_uids, obs_mode=obs_mode, reward_mode=reward_mode, **kwargs)
 
     @property
@@ -150,7 +152,7 @@ class PushOutEnv(BaseEnv):
             # Each sub-scene's own episode RNG: a partial reset draws new layouts for exactly the
             # reset sub-scenes, and a seed fixes every episode that follows it.
             rng = self._batched_episode_rng[env_idx.cpu().numpy()]
-            u = torch.from_numpy(rng.uniform(size=(n_cubes, 3))).float().reshape(b, n_cubes, 3)
+            u = torch.from_numpy(rng.uniform(size=(n_cubes, 3))).float().reshape(b, n_cubes, 3).to(self.device)
             if n_cubes == 1:
                 r = self.single_cube_radius * torch.sqrt(u[..., 0])
                 phi = 2 * np.pi * u[..., 1]
@@ -165,6 +167,9 @@ class PushOutEnv(BaseEnv):
                 cube.set_pose(Pose.create_from_pq(p=p, q=q))
                 cube.set_linear_velocity(torch.zeros(b, 3))
                 cube.set_angular_velocity(torch.zeros(b, 3))
+            if self._cube_start_xy is None:
+                self._cube_start_xy = torch.zeros(self.num_envs, n_cubes, 2)
+            self._cube_start_xy[env_idx] = xy
             self.impulses.reset(env_idx)
 
     def step(self, action):
@@ -188,7 +193,8 @@ class PushOutEnv(BaseEnv):
     def evaluate(self) -> dict[str, torch.Tensor]:
         pos = self.impulses.cube_positions()  # [N, C, 3]
         outside = torch.linalg.norm(pos[..., :2], dim=-1) > CIRCLE_RADIUS  # circle centre at the origin
-        return dict(success=outside.all(dim=-1), **self.impulses.info(pos))
+        displacement = torch.linalg.norm(pos[..., :2] - self._cube_start_xy, dim=-1)
+        return dict(success=outside.all(dim=-1), cube_displacement=displacement, **self.impulses.info(pos))
 
     def _get_obs_agent(self):
         # The paper's agent sees pixels only: no proprioception unless the state is asked for.

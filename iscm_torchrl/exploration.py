@@ -1,0 +1,65 @@
+"""Exploration statistics of finished episodes, from collected batches.
+
+The paper's evaluation asks how curiosity explores, beside the reward it earns. Per finished
+episode:
+
+- ``impacts``: (step, cube) pairs whose impact impulse (summed over the step's substeps) is above
+  zero, i.e. cube-steps holding an impact (the contact recorder already drops resting jitter);
+- ``cube_displacement``: m, xy distance of each cube from where the episode placed it, summed over
+  cubes, at the episode's last step;
+- ``sound_fraction``: fraction of the episode's steps with a ``sound_event`` (only with sound on).
+
+Episodes cross batch boundaries, so the running sums live here, per env. They are not
+checkpointed: a resumed stage restarts its episodes (see :mod:`iscm_torchrl.train`).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+
+STAT_NAMES = ("impacts", "cube_displacement", "sound_fraction")
+
+
+class EpisodeStats:
+    """Running per-env sums; :meth:`update` returns the statistics of the episodes a batch finished.
+
+    Batches are ``[N, T]`` tensordicts from a collector (``("next", "impact_impulse")`` [N, T, C, S],
+    ``("next", "cube_displacement")`` [N, T, C], optionally ``("next", "sound_event")`` [N, T, k] (k stacked steps, the last is the step's own),
+    ``("next", "done")`` [N, T, 1]).
+    """
+
+    def __init__(self) -> None:
+        self._impacts: torch.Tensor | None = None  # [N]
+        self._sound: torch.Tensor | None = None  # [N]
+        self._steps: torch.Tensor | None = None  # [N]
+
+    def update(self, batch: TensorDictBase) -> dict[str, list[float]]:
+        """Add a batch [N, T]; returns each statistic's values for the episodes finished in it."""
+        nxt = batch["next"]
+        if "impact_impulse" not in nxt.keys():
+            return {}
+        impacts = (nxt["impact_impulse"].sum(-1) > 0).sum(-1).double()  # [N, T]
+        # sound_event [N, T, k]: CatFrames stacks k steps, the step's own is the last.
+        sound = nxt["sound_event"][..., -1].double() if "sound_event" in nxt.keys() else None
+        done = nxt["done"].reshape(impacts.shape)
+        displacement = nxt["cube_displacement"].sum(-1).double() if "cube_displacement" in nxt.keys() else None
+        n = impacts.shape[0]
+        if self._steps is None or self._steps.shape[0] != n:
+            self._impacts, self._sound, self._steps = (torch.zeros(n, dtype=torch.float64) for _ in range(3))
+        out: dict[str, list[float]] = {name: [] for name in STAT_NAMES}
+        for t in range(impacts.shape[1]):  # a Python loop over time: episodes end at any step
+            self._impacts += impacts[:, t].cpu()
+            self._steps += 1
+            if sound is not None:
+                self._sound += sound[:, t].cpu()
+            ended = done[:, t].cpu()
+            if ended.any():
+                out["impacts"] += self._impacts[ended].tolist()
+                if displacement is not None:
+                    out["cube_displacement"] += displacement[:, t].cpu()[ended].tolist()
+                if sound is not None:
+                    out["sound_fraction"] += (self._sound[ended] / self._steps[ended]).tolist()
+                for acc in (self._impacts, self._sound, self._steps):
+                    acc[ended] = 0
+        return {k: v for k, v in out.items() if v}
