@@ -1,0 +1,92 @@
+"""The paper's study: every variant over several seeds, as one hydra multirun of the trainer.
+
+``python -m iscm_torchrl.study preset=cpu seeds=3`` runs ``python -m iscm_torchrl.train -m`` over
+``seed`` (outer) and ``agent`` (inner), so the first seed of every agent is done before the second
+begins. Each run's directory is ``<root>/<preset>/<agent>/seed<seed>``; the trainer is called with
+``resume=true``, so a finished stage is skipped and an interrupted one continues from its last
+checkpoint: run the same command again after a kill and the study goes on.
+
+The seven variants of the paper (Table I, Figs. 3 and 4) come from four trainer runs a seed:
+``ddpg`` fine-tunes from scratch, and each curiosity agent pre-trains once and fine-tunes twice,
+``init=full`` and ``init=pr`` (:data:`VARIANTS`).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+from iscm_torchrl.config_check import ConfigError
+
+# Variant name -> (agent, trainer stage): the paper's labels.
+VARIANTS: dict[str, tuple[str, str]] = {
+    "DDPG": ("ddpg", "finetune_scratch"),
+    "ICM": ("icm", "finetune_full"),
+    "ICM-PR": ("icm", "finetune_pr"),
+    "ISCM": ("iscm", "finetune_full"),
+    "ISCM-PR": ("iscm", "finetune_pr"),
+    "ISCM/Reg": ("iscm_reg", "finetune_full"),
+    "ISCM/Reg-PR": ("iscm_reg", "finetune_pr"),
+}
+AGENT_STAGES = {"ddpg": ("finetune_scratch",), "icm": ("pretrain", "finetune_full", "finetune_pr"),
+                "iscm": ("pretrain", "finetune_full", "finetune_pr"),
+                "iscm_reg": ("pretrain", "finetune_full", "finetune_pr")}
+
+
+def run_dir(root: str | Path, preset: str, agent: str, seed: int) -> Path:
+    """Where the study keeps one trainer run."""
+    return Path(root) / preset / agent / f"seed{seed}"
+
+
+def run_state(path: Path, agent: str) -> str:
+    """``done`` (every stage finished), ``partial`` (something to resume) or ``new``."""
+    summary = path / "summary.json"
+    finished = set(json.loads(summary.read_text())) if summary.exists() else set()
+    if finished >= set(AGENT_STAGES[agent]):
+        return "done"
+    return "partial" if (path / "config.yaml").exists() else "new"
+
+
+def train_command(cfg: DictConfig) -> list[str]:
+    """The trainer's multirun command line for ``cfg`` (a study config)."""
+    seeds = ",".join(str(s) for s in range(int(cfg.seeds)))
+    return [sys.executable, "-m", "iscm_torchrl.train", "-m", f"seed={seeds}", f"agent={','.join(cfg.agents)}",
+            f"preset={cfg.preset.name}", f"task={cfg.task.name}", f"finetune_task={cfg.finetune_task}", "resume=true",
+            f"progress={str(bool(cfg.progress)).lower()}",
+            f"run_dir='{cfg.root}/{cfg.preset.name}/${{agent.name}}/seed${{seed}}'"]
+
+
+def check_study(cfg: DictConfig) -> None:
+    if int(cfg.seeds) < 1:
+        raise ConfigError(f"seeds must be at least 1, got {cfg.seeds}")
+    unknown = [a for a in cfg.agents if a not in AGENT_STAGES]
+    if unknown or not cfg.agents:
+        raise ConfigError(f"unknown agents {list(unknown)}; allowed: a non-empty list of {', '.join(AGENT_STAGES)}")
+
+
+@hydra.main(config_path="configs", config_name="study", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    try:
+        check_study(cfg)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    states = {(a, s): run_state(run_dir(cfg.root, cfg.preset.name, a, s), a)
+              for s in range(int(cfg.seeds)) for a in cfg.agents}
+    for (agent, seed), state in states.items():
+        print(f"{agent:>9} seed {seed}: {state}")
+    command = train_command(cfg)
+    print(" ".join(command))
+    if cfg.dry_run or all(state == "done" for state in states.values()):
+        return
+    # The trainer checks its own arguments (preset, task) and exits with 2 on bad ones.
+    raise SystemExit(subprocess.call(command))
+
+
+if __name__ == "__main__":
+    main()
