@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import platform
-
-import torch
+from iscm_torchrl.provenance import machine
 
 
 def print_table(context: str, header: list[str], rows: list[list[str]], numeric_from: int = 1) -> None:
     """Print the machine line (with ``context``) and a markdown table; columns from ``numeric_from`` on
     are right-aligned."""
-    print(f"machine: {platform.machine()}, {torch.get_num_threads()} torch threads, torch {torch.__version__}"
-          + (f"; {context}" if context else ""))
+    print(f"machine: {machine()}" + (f"; {context}" if context else ""))
     print("| " + " | ".join(header) + " |")
     print("|" + "|".join("---:" if i >= numeric_from else "---" for i in range(len(header))) + "|")
     for row in rows:

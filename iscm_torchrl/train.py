@@ -9,8 +9,8 @@ run in ``run_dir`` from its checkpoints.
 
 Run directory ``run_dir`` (default ``runs/<task>/<agent>/seed<seed>``): ``config.yaml`` (resolved),
 ``logs/<stage>/scalars/<metric>.csv`` (TorchRL's CSV logger: one file a metric, lines
-``frames,value``), ``checkpoints/<stage>.pt`` (periodic, atomic) and ``<stage>_final.pt``, and
-``summary.json``. Stages: ``pretrain``, ``finetune_full``, ``finetune_pr``, ``finetune_scratch``.
+``frames,value``), ``checkpoints/<stage>.pt`` (periodic, atomic) and ``<stage>_final.pt``, ``summary.json``, and
+``provenance.json`` (time, commit and machine of every start). Stages: ``pretrain``, ``finetune_full``, ``finetune_pr``, ``finetune_scratch``.
 
 Metrics (CSV names): ``train/episode_reward`` (extrinsic, every finished episode, also in
 pre-training), ``train/success``, ``train/<loss or metric>`` (means over the updates of a batch),
@@ -310,6 +310,7 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     _check_rendering()
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    _record_provenance(run_dir / "provenance.json")
     summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     if cfg.stage == "eval":
@@ -320,6 +321,17 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         _write_atomic(summary_path, json.dumps(summary, indent=2))
     _write_atomic(summary_path, json.dumps(summary, indent=2))
     return summary
+
+
+def _record_provenance(path: Path) -> None:
+    """Append this start (time, commit, machine, command line) to the run's ``provenance.json``:
+    a resumed run lists every start, so a result names all the code that made it."""
+    from iscm_torchrl import provenance
+
+    starts = json.loads(path.read_text()) if path.exists() else []
+    starts.append({"started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "commit": provenance.commit(),
+                   "machine": provenance.machine(), "argv": sys.argv[1:]})
+    _write_atomic(path, json.dumps(starts, indent=2))
 
 
 def _write_atomic(path: Path, text: str) -> None:

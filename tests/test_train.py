@@ -40,6 +40,8 @@ def test_smoke_preset_end_to_end(agent, tmp_path):
         assert (run_dir / "checkpoints" / f"{stage}_final.pt").exists()
         assert -1.0 <= summary[stage]["final_return"] <= 1.0
     assert (run_dir / "config.yaml").exists()
+    starts = json.loads((run_dir / "provenance.json").read_text())
+    assert len(starts) == 1 and starts[0]["commit"] and "cores" in starts[0]["machine"]
     if agent != "ddpg":
         # Pre-training logs the extrinsic reward of every episode (6 episodes of 50 steps) but never uses it.
         rewards = read_csv(run_dir / "logs" / "pretrain" / "scalars" / "train" / "episode_reward.csv")
@@ -89,6 +91,7 @@ def test_resume_after_sigkill(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["pretrain"]["frames"] == 600
+    assert len(json.loads((run_dir / "provenance.json").read_text())) == 2  # both starts recorded
     logs = run_dir / "logs" / "pretrain" / "scalars" / "train"
     steps = [s for s, _ in read_csv(logs / "fps.csv")]
     assert steps == sorted(set(steps)), "log lines repeated after the resume"
