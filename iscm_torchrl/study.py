@@ -21,7 +21,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from iscm_torchrl.config_check import ConfigError
+from iscm_torchrl.config_check import ConfigError, check_argv
 
 # Variant name -> (agent, trainer stage): the paper's labels.
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -70,7 +70,7 @@ def check_study(cfg: DictConfig) -> None:
 
 
 @hydra.main(config_path="configs", config_name="study", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def _main(cfg: DictConfig) -> None:
     try:
         check_study(cfg)
     except ConfigError as e:
@@ -86,6 +86,15 @@ def main(cfg: DictConfig) -> None:
         return
     # The trainer checks its own arguments (preset, task) and exits with 2 on bad ones.
     raise SystemExit(subprocess.call(command))
+
+
+def main() -> None:
+    try:  # unknown presets and tasks, in one line, before hydra composes anything
+        check_argv(sys.argv[1:], Path(__file__).with_name("configs"))
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    _main()
 
 
 if __name__ == "__main__":

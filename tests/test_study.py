@@ -1,0 +1,52 @@
+"""The study: one multirun over seeds and agents, skipping finished runs; bad input."""
+
+import json
+import subprocess
+import sys
+
+from iscm_torchrl.study import run_dir, run_state
+
+PY = sys.executable
+
+
+def study(*args, timeout=600):
+    return subprocess.run([PY, "-m", "iscm_torchrl.study", "progress=false", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_study_runs_each_seed_then_skips_what_is_done(tmp_path):
+    r = study("preset=smoke", "seeds=2", "agents=[ddpg]", f"root={tmp_path}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    for seed in (0, 1):
+        path = run_dir(tmp_path, "smoke", "ddpg", seed)
+        assert json.loads((path / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
+        assert run_state(path, "ddpg") == "done"
+    r = study("preset=smoke", "seeds=2", "agents=[ddpg]", f"root={tmp_path}")
+    assert r.returncode == 0 and "ddpg seed 1: done" in r.stdout
+    assert "Launching" not in r.stdout + r.stderr  # nothing left to run: the trainer is not started
+
+
+def test_run_state_new_partial_done(tmp_path):
+    path = run_dir(tmp_path, "cpu", "iscm", 0)
+    assert run_state(path, "iscm") == "new"
+    path.mkdir(parents=True)
+    (path / "config.yaml").write_text("{}")
+    (path / "summary.json").write_text(json.dumps({"pretrain": {}}))
+    assert run_state(path, "iscm") == "partial"
+    (path / "summary.json").write_text(json.dumps({s: {} for s in ("pretrain", "finetune_full", "finetune_pr")}))
+    assert run_state(path, "iscm") == "done"
+
+
+def test_dry_run_names_the_trainer_multirun_seed_outermost(tmp_path):
+    r = study("preset=smoke", "seeds=3", f"root={tmp_path}", "dry_run=true")
+    assert r.returncode == 0, r.stderr
+    command = r.stdout.strip().splitlines()[-1]
+    assert "iscm_torchrl.train -m seed=0,1,2 agent=ddpg,icm,iscm,iscm_reg preset=smoke" in command
+    assert "resume=true" in command and not list(tmp_path.iterdir())
+
+
+def test_bad_study_input_is_one_line_and_exit_2(tmp_path):
+    for args, word in ((["seeds=0"], "seeds"), (["agents=[iscm,sac]"], "agents"), (["preset=huge"], "preset")):
+        r = study(*args, f"root={tmp_path}")
+        assert r.returncode == 2 and word in r.stderr and "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
