@@ -1,0 +1,420 @@
+"""The study's figures, tables and claim checks, from its run directories.
+
+``python -m iscm_torchrl.report preset=cpu`` reads ``<root>/<preset>/<agent>/seed<seed>/`` (the
+layout of :mod:`iscm_torchrl.study`) and writes:
+
+- ``fig2_pretrain_extrinsic.png``: extrinsic episode return monitored (never used) during
+  pre-training, ICM vs ISCM (the paper's Fig. 2);
+- ``fig3_finetune.png``: fine-tuning episode return of DDPG, ICM, ICM-PR, ISCM, ISCM-PR (Fig. 3);
+- ``fig4_discriminator_vs_regressor.png``: ISCM and ISCM-PR against ISCM/Reg and ISCM/Reg-PR (Fig. 4);
+- ``fig5_exploration.png``: impacts per episode, cube displacement and fraction of steps with
+  sound during pre-training, per curiosity agent;
+- ``results.md``: the tables (mean and 95% confidence interval over seeds), the paper's claims
+  checked against them, the commands, the commits and the machines.
+
+Curves: each seed's episodes are averaged in ``bins`` equal frame windows, then the seeds are
+averaged; the band is the 95% Student-t confidence interval of that mean (no band with one seed).
+Only finished stages (in ``summary.json``) are used.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig
+
+from iscm_torchrl import provenance
+from iscm_torchrl.study import AGENT_STAGES, VARIANTS
+
+# The paper's colours: ICM orange, ISCM green, ISCM/Reg red, DDPG grey; -PR dashed.
+COLOURS = {"ddpg": "0.45", "icm": "tab:orange", "iscm": "tab:green", "iscm_reg": "tab:red"}
+AGENT_LABELS = {"icm": "ICM", "iscm": "ISCM", "iscm_reg": "ISCM/Reg"}
+FIG3 = ("DDPG", "ICM", "ICM-PR", "ISCM", "ISCM-PR")
+FIG4 = ("ISCM", "ISCM-PR", "ISCM/Reg", "ISCM/Reg-PR")
+EXPLORE = (("impacts", "impacts per episode"), ("cube_displacement", "cube displacement per episode (m)"),
+           ("sound_fraction", "fraction of steps with sound"))
+
+
+def read_scalar(run: Path, stage: str, name: str) -> np.ndarray:
+    """A logged metric as [K, 2] (frames, value); empty [0, 2] where it was not logged."""
+    path = run / "logs" / stage / "scalars" / f"{name}.csv"
+    if not path.exists():
+        return np.zeros((0, 2))
+    rows = [ln.split(",") for ln in path.read_text().splitlines() if ln]
+    return np.array(rows, dtype=np.float64).reshape(-1, 2)
+
+
+def mean_ci(values) -> tuple[float, float]:
+    """Mean and the half-width of its 95% Student-t confidence interval (NaN for one value)."""
+    from scipy import stats
+
+    v = np.asarray(values, dtype=np.float64)
+    v = v[~np.isnan(v)]
+    if len(v) == 0:
+        return float("nan"), float("nan")
+    if len(v) == 1:
+        return float(v[0]), float("nan")
+    return float(v.mean()), float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)))
+
+
+def binned(curve: np.ndarray, total: int, bins: int) -> np.ndarray:
+    """Mean value in each of ``bins`` equal frame windows of [0, total] ([bins], NaN where empty)."""
+    idx = np.clip((curve[:, 0] - 1) * bins // total, 0, bins - 1).astype(int)
+    sums = np.bincount(idx, curve[:, 1], minlength=bins)
+    counts = np.bincount(idx, minlength=bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+
+
+def auc(curve: np.ndarray, total: int) -> float:
+    """Area under a (frames, value) curve over [0, total] divided by ``total``: the curve's mean
+    height, held flat before the first and after the last point."""
+    if len(curve) == 0:
+        return float("nan")
+    x = np.concatenate([[0.0], curve[:, 0], [float(total)]])
+    y = np.concatenate([curve[:1, 1], curve[:, 1], curve[-1:, 1]])
+    return float(((x[1:] - x[:-1]) * (y[1:] + y[:-1]) / 2).sum() / total)
+
+
+@dataclass
+class Study:
+    """The finished stages of a study's runs: ``runs[agent][seed]`` = run directory."""
+
+    root: Path
+    preset: str
+    runs: dict[str, dict[int, Path]]
+
+    @classmethod
+    def load(cls, root: str | Path, preset: str) -> "Study":
+        base = Path(root) / preset
+        runs: dict[str, dict[int, Path]] = {}
+        for agent in AGENT_STAGES:
+            for path in sorted((base / agent).glob("seed*")):
+                if (path / "summary.json").exists():
+                    runs.setdefault(agent, {})[int(path.name[4:])] = path
+        return cls(Path(root), preset, runs)
+
+    def finished(self, agent: str, stage: str) -> dict[int, Path]:
+        """Seed -> run directory of the runs of ``agent`` whose ``stage`` finished."""
+        out = {}
+        for seed, path in self.runs.get(agent, {}).items():
+            if stage in json.loads((path / "summary.json").read_text()):
+                out[seed] = path
+        return out
+
+    def frames(self, stage: str) -> int:
+        """The stage's frame count (from any finished run's summary)."""
+        for agent in AGENT_STAGES:
+            for path in self.finished(agent, stage).values():
+                return int(json.loads((path / "summary.json").read_text())[stage]["frames"])
+        return 0
+
+    def provenance(self) -> tuple[set[str], set[str]]:
+        """The commits and machines that made the runs."""
+        commits, machines = set(), set()
+        for runs in self.runs.values():
+            for path in runs.values():
+                f = path / "provenance.json"
+                for start in json.loads(f.read_text()) if f.exists() else []:
+                    commits.add(start["commit"])
+                    machines.add(start["machine"])
+        return commits, machines
+
+
+# -- numbers --------------------------------------------------------------------------------------
+def variant_rows(study: Study) -> dict[str, dict[str, list[float]]]:
+    """Per variant, per metric, one value a seed: final eval return and success, AUC of the eval
+    and training returns, success rate over the training episodes."""
+    rows = {}
+    for variant, (agent, stage) in VARIANTS.items():
+        total = study.frames(stage)
+        metrics: dict[str, list[float]] = {k: [] for k in ("final_return", "final_success", "auc_eval",
+                                                           "auc_train", "train_success")}
+        for path in study.finished(agent, stage).values():
+            summary = json.loads((path / "summary.json").read_text())[stage]
+            metrics["final_return"].append(summary["final_return"])
+            metrics["final_success"].append(summary["final_success"])
+            metrics["auc_eval"].append(auc(read_scalar(path, stage, "eval/return"), total))
+            metrics["auc_train"].append(auc(read_scalar(path, stage, "train/episode_reward"), total))
+            metrics["train_success"].append(float(np.mean(read_scalar(path, stage, "train/success")[:, 1])))
+        if metrics["final_return"]:
+            rows[variant] = metrics
+    return rows
+
+
+def exploration_rows(study: Study) -> dict[str, dict[str, list[float]]]:
+    """Per curiosity agent, per pre-training statistic, one mean over the episodes a seed."""
+    rows = {}
+    for agent in AGENT_LABELS:
+        runs = study.finished(agent, "pretrain")
+        if not runs:
+            continue
+        metrics: dict[str, list[float]] = {"episodes": [], "extrinsic_return": [], "successes_per_100": []}
+        for name, _ in EXPLORE:
+            metrics[name] = []
+        for path in runs.values():
+            reward = read_scalar(path, "pretrain", "train/episode_reward")[:, 1]
+            metrics["episodes"].append(float(len(reward)))
+            metrics["extrinsic_return"].append(float(reward.mean()))
+            metrics["successes_per_100"].append(100 * float(read_scalar(path, "pretrain", "train/success")[:, 1].mean()))
+            for name, _ in EXPLORE:
+                v = read_scalar(path, "pretrain", f"explore/{name}")[:, 1]
+                metrics[name].append(float(v.mean()) if len(v) else float("nan"))
+        rows[AGENT_LABELS[agent]] = metrics
+    return rows
+
+
+def compare(a: list[float], b: list[float]) -> tuple[float, float]:
+    """Mean of a minus mean of b, and the half-width of its 95% Welch confidence interval (NaN
+    when either side has fewer than two seeds)."""
+    from scipy import stats
+
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    diff = float(a.mean() - b.mean())
+    if len(a) < 2 or len(b) < 2:
+        return diff, float("nan")
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    se = np.sqrt(va + vb)
+    if se == 0:
+        return diff, 0.0
+    dof = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
+    return diff, float(stats.t.ppf(0.975, dof) * se)
+
+
+def verdict(diff: float, half: float, expect: str) -> str:
+    """How a difference (with its CI half-width) bears on a claim that it is ``"positive"`` or
+    ``"zero"`` (comparable)."""
+    if np.isnan(half):
+        direction = "in the claimed direction" if (diff > 0) == (expect == "positive") else "against the claim"
+        return f"fewer than 2 seeds a side: no interval; the difference is {direction}" if expect == "positive" \
+            else "fewer than 2 seeds a side: no interval"
+    lo, hi = diff - half, diff + half
+    if expect == "zero":
+        return "holds (the interval contains 0)" if lo <= 0 <= hi else "does not hold (the interval excludes 0)"
+    if lo > 0:
+        return "holds (the interval is above 0)"
+    if hi < 0:
+        return "does not hold (the interval is below 0: the opposite)"
+    return "not shown (the interval contains 0)" + ("; the mean difference points the claimed way" if diff > 0 else
+                                                      "; the mean difference points the other way")
+
+
+def claims(variants: dict, explore: dict) -> list[tuple[str, str, str]]:
+    """The paper's claims as (claim, numbers, verdict), where the study has both sides."""
+    out = []
+
+    def check(text: str, a: list[float], b: list[float], label: str, expect: str = "positive") -> None:
+        diff, half = compare(a, b)
+        numbers = f"{label}: {diff:+.3f}" + ("" if np.isnan(half) else f" +- {half:.3f}") + \
+            f" ({len(a)} vs {len(b)} seeds)"
+        out.append((text, numbers, verdict(diff, half, expect)))
+
+    if "ICM" in explore and "ISCM" in explore:
+        check("Fig. 2: ISCM collects more extrinsic reward than ICM during pre-training",
+              explore["ISCM"]["extrinsic_return"], explore["ICM"]["extrinsic_return"],
+              "mean pre-training episode return, ISCM - ICM")
+        check("Sec. IV: with sound the agent interacts more with the objects",
+              explore["ISCM"]["impacts"], explore["ICM"]["impacts"], "impacts per episode, ISCM - ICM")
+    pre = [v for v in ("ICM", "ICM-PR", "ISCM", "ISCM-PR") if v in variants]
+    if "DDPG" in variants:
+        for v in pre:
+            check(f"Fig. 3: {v} is far above DDPG from scratch", variants[v]["auc_train"],
+                  variants["DDPG"]["auc_train"], f"fine-tuning AUC return, {v} - DDPG")
+    pairs = [("ISCM", "ICM", "Fig. 3: ISCM above ICM"), ("ISCM-PR", "ICM-PR", "Fig. 3: ISCM-PR above ICM-PR"),
+             ("ICM", "ICM-PR", "Fig. 3: pre-trained policies help (ICM above ICM-PR)"),
+             ("ISCM", "ISCM-PR", "Fig. 3: pre-trained policies help (ISCM above ISCM-PR)")]
+    for a, b, text in pairs:
+        if a in variants and b in variants:
+            check(text, variants[a]["auc_train"], variants[b]["auc_train"], f"fine-tuning AUC return, {a} - {b}")
+    for a, b in (("ISCM", "ISCM/Reg"), ("ISCM-PR", "ISCM/Reg-PR")):
+        if a in variants and b in variants:
+            check(f"Fig. 4: discriminator and regressor comparable ({a} vs {b})", variants[a]["auc_train"],
+                  variants[b]["auc_train"], f"fine-tuning AUC return, {a} - {b}", expect="zero")
+    return out
+
+
+# -- figures --------------------------------------------------------------------------------------
+def _band(ax, runs: dict[int, Path], stage: str, metric: str, total: int, bins: int, label: str, colour: str,
+          dashed: bool) -> None:
+    per_seed = np.stack([binned(read_scalar(p, stage, metric), total, bins) for p in runs.values()])
+    stats = [mean_ci(per_seed[:, i]) for i in range(bins)]
+    mean = np.array([m for m, _ in stats])
+    half = np.array([h for _, h in stats])
+    x = (np.arange(bins) + 0.5) * total / bins
+    ax.plot(x, mean, color=colour, ls="--" if dashed else "-", label=f"{label} (n={len(runs)})")
+    if not np.isnan(half).all():
+        ax.fill_between(x, mean - half, mean + half, color=colour, alpha=0.15, lw=0)
+
+
+def figure_curves(study: Study, variants: tuple[str, ...], title: str, path: Path, bins: int) -> bool:
+    """Fine-tuning episode return of ``variants``; False (nothing written) if none finished."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    drawn = False
+    for v in variants:
+        agent, stage = VARIANTS[v]
+        runs = study.finished(agent, stage)
+        if runs:
+            _band(ax, runs, stage, "train/episode_reward", study.frames(stage), bins, v, COLOURS[agent],
+                  v.endswith("-PR") or v == "DDPG")
+            drawn = True
+    if drawn:
+        ax.set(xlabel="fine-tuning frames", ylabel="episode return", title=title)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return drawn
+
+
+def figure_pretrain(study: Study, metrics: tuple[tuple[str, str], ...], agents: tuple[str, ...], title: str,
+                    path: Path, bins: int) -> bool:
+    """Pre-training curves of ``metrics`` (one panel each) for ``agents``; False if none finished."""
+    import matplotlib.pyplot as plt
+
+    total = study.frames("pretrain")
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 3.6), squeeze=False)
+    drawn = False
+    for ax, (metric, ylabel) in zip(axes[0], metrics):
+        for agent in agents:
+            runs = study.finished(agent, "pretrain")
+            if runs and all(len(read_scalar(p, "pretrain", metric)) for p in runs.values()):
+                _band(ax, runs, "pretrain", metric, total, bins, AGENT_LABELS[agent], COLOURS[agent], False)
+                drawn = True
+        ax.set(xlabel="pre-training frames", ylabel=ylabel)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    if drawn:
+        fig.suptitle(title)
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return drawn
+
+
+# -- the document ---------------------------------------------------------------------------------
+def _fmt(values: list[float], digits: int = 2) -> str:
+    m, h = mean_ci(values)
+    if np.isnan(m):
+        return "n/a"
+    return f"{m:.{digits}f}" if np.isnan(h) else f"{m:.{digits}f} ± {h:.{digits}f}"
+
+
+def results_markdown(study: Study, figures: list[str], figures_rel: str, command: str) -> str:
+    variants, explore = variant_rows(study), exploration_rows(study)
+    commits, machines = study.provenance()
+    cfg_path = next((p / "config.yaml" for runs in study.runs.values() for p in runs.values()), None)
+    preset = {}
+    if cfg_path is not None:
+        from omegaconf import OmegaConf
+
+        preset = OmegaConf.to_container(OmegaConf.load(cfg_path)).get("preset", {})
+    lines = [
+        "# Results: the paper's study at the `%s` preset" % study.preset, "",
+        f"Made by `{command}` on {time.strftime('%Y-%m-%d')} at commit `{provenance.commit()}` from the runs "
+        f"in `{study.root / study.preset}`, which the study command below made.", "",
+        "```", f"python -m iscm_torchrl.study preset={study.preset} seeds=3", command, "```", "",
+        "- Runs made by commit(s): " + (", ".join(f"`{c}`" for c in sorted(commits)) or "not recorded"),
+        "- Machine(s): " + ("; ".join(sorted(machines)) or "not recorded"),
+    ]
+    if preset:
+        lines.append(f"- Scale: {preset.get('pretrain_frames')} pre-training and {preset.get('finetune_frames')} "
+                     f"fine-tuning frames a run, `{preset.get('encoder')}` encoder, batch {preset.get('batch_size')} "
+                     "(the paper: 200K and 30K frames, 4 seeds, the 39,200-feature encoder).")
+    lines += ["", "Seeds finished per variant: " + ", ".join(
+        f"{v} {len(study.finished(*VARIANTS[v]))}" for v in VARIANTS) + ".", ""]
+    lines += ["## Fine-tuning (task `push_out_ceramic`, sound off, encoder frozen)", "",
+              "Mean ± 95% confidence interval over seeds (no interval with one seed). *Final*: the last "
+              "evaluation (deterministic policy); *AUC*: the area under the return curve divided by the "
+              "frames (the curve's mean height; eval: the evaluations, train: the training episodes); "
+              "*train success*: fraction of training episodes that succeeded.", "",
+              "| variant | seeds | final return | final success | AUC return (eval) | AUC return (train) | "
+              "train success |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for v, m in variants.items():
+        lines.append(f"| {v} | {len(m['final_return'])} | {_fmt(m['final_return'])} | {_fmt(m['final_success'])} | "
+                     f"{_fmt(m['auc_eval'])} | {_fmt(m['auc_train'])} | {_fmt(m['train_success'])} |")
+    lines += ["", "## Pre-training exploration (task `push_out_three`, with sound; extrinsic reward never used)", "",
+              "Per seed the mean over its pre-training episodes, then mean ± 95% CI over seeds. *Impacts*: "
+              "(step, cube) pairs with an impact; *displacement*: summed xy distance of the cubes from their "
+              "start at the episode's end (m); *sound*: fraction of steps with a sound event.", "",
+              "| agent | seeds | episodes | extrinsic return | successes per 100 episodes | impacts | "
+              "displacement (m) | sound |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for a, m in explore.items():
+        lines.append(f"| {a} | {len(m['episodes'])} | {_fmt(m['episodes'], 0)} | {_fmt(m['extrinsic_return'], 3)} | "
+                     f"{_fmt(m['successes_per_100'], 1)} | {_fmt(m['impacts'])} | {_fmt(m['cube_displacement'], 3)} | "
+                     f"{_fmt(m['sound_fraction'], 3)} |")
+    lines += ["", "## The paper's claims at this scale", "",
+              "Each claim, the difference it rests on (mean ± half-width of the 95% Welch interval), and "
+              "the verdict. *Not shown* means the seeds do not separate the two sides.", "",
+              "| claim | numbers | verdict |", "|---|---|---|"]
+    lines += [f"| {c} | {n} | {v} |" for c, n, v in claims(variants, explore)]
+    lines += ["", "## Figures", ""]
+    lines += [f"![{f}]({figures_rel}/{f})" for f in figures]
+    return "\n".join(lines) + "\n"
+
+
+def make_report(root: str | Path, preset: str, figures_dir: str | Path, results: str | Path, bins: int,
+                command: str) -> Path:
+    """Write the figures and ``results``; returns the results path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    study = Study.load(root, preset)
+    if not study.runs:
+        raise FileNotFoundError(f"no finished runs under {Path(root) / preset}; run python -m iscm_torchrl.study "
+                                f"preset={preset} first")
+    figures_dir, results = Path(figures_dir), Path(results)
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    figures = []
+    jobs = [
+        ("fig2_pretrain_extrinsic.png", lambda p: figure_pretrain(
+            study, (("train/episode_reward", "extrinsic episode return (monitored)"),), ("icm", "iscm"),
+            "Fig. 2: extrinsic reward during pre-training", p, bins)),
+        ("fig3_finetune.png", lambda p: figure_curves(study, FIG3, "Fig. 3: fine-tuning", p, bins)),
+        ("fig4_discriminator_vs_regressor.png", lambda p: figure_curves(
+            study, FIG4, "Fig. 4: discriminator vs regressor", p, bins)),
+        ("fig5_exploration.png", lambda p: figure_pretrain(
+            study, tuple((f"explore/{n}", label) for n, label in EXPLORE), tuple(AGENT_LABELS),
+            "Exploration during pre-training", p, bins)),
+    ]
+    for name, draw in jobs:
+        if draw(figures_dir / name):
+            figures.append(name)
+    results.parent.mkdir(parents=True, exist_ok=True)
+    figures_rel = os.path.relpath(figures_dir.resolve(), results.parent.resolve())  # links from the markdown
+    results.write_text(results_markdown(study, figures, figures_rel, command))
+    return results
+
+
+@hydra.main(config_path="configs", config_name="report", version_base="1.3")
+def _main(cfg: DictConfig) -> None:
+    command = f"python -m iscm_torchrl.report preset={cfg.preset.name}"
+    try:
+        path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, int(cfg.bins), command)
+    except FileNotFoundError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    print(f"wrote {path} and the figures in {cfg.figures_dir}")
+
+
+def main() -> None:
+    from iscm_torchrl.config_check import ConfigError, check_argv
+
+    try:
+        check_argv(sys.argv[1:], Path(__file__).with_name("configs"))
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    _main()
+
+
+if __name__ == "__main__":
+    main()

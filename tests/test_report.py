@@ -1,0 +1,98 @@
+"""The report: statistics by hand, and figures and tables from synthetic run directories."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from iscm_torchrl.report import auc, binned, claims, compare, make_report, mean_ci, verdict
+from iscm_torchrl.study import AGENT_STAGES
+
+
+def test_mean_ci_is_the_student_t_interval():
+    m, h = mean_ci([1.0, 2.0, 3.0])
+    assert m == 2.0 and h == pytest.approx(4.302653 * 1.0 / math.sqrt(3), rel=1e-5)  # t(0.975, 2) * s / sqrt(n)
+    m, h = mean_ci([5.0])
+    assert m == 5.0 and math.isnan(h)
+
+
+def test_binned_means_and_auc():
+    curve = np.array([[10, 1.0], [40, 3.0], [60, 5.0], [100, 7.0]])  # frames, value
+    assert binned(curve, total=100, bins=2).tolist() == [2.0, 6.0]
+    assert np.isnan(binned(curve[:2], total=100, bins=2)[1])
+    flat = np.array([[50, -1.0]])
+    assert auc(flat, 100) == -1.0
+    # Flat at 0 to frame 50, then a ramp to 1 at frame 100: area 25 over 100 frames.
+    assert auc(np.array([[50, 0.0], [100, 1.0]]), 100) == pytest.approx(0.25)
+
+
+def test_welch_difference_and_verdicts():
+    diff, half = compare([1.0, 1.1, 0.9], [0.0, 0.1, -0.1])
+    assert diff == pytest.approx(1.0) and 0 < half < 1
+    assert verdict(diff, half, "positive").startswith("holds")
+    assert verdict(-diff, half, "positive").startswith("does not hold")
+    assert verdict(0.1, 0.5, "positive").startswith("not shown")
+    assert verdict(0.1, 0.5, "zero").startswith("holds")
+    assert verdict(diff, half, "zero").startswith("does not hold")
+    assert "no interval" in verdict(*compare([1.0], [0.0]), "positive")
+
+
+def _fake_run(root: Path, agent: str, seed: int, level: float) -> None:
+    """A finished run whose returns sit at ``level`` (+ a little per seed)."""
+    path = root / "cpu" / agent / f"seed{seed}"
+    summary = {}
+    for stage in AGENT_STAGES[agent]:
+        total = 200 if stage == "pretrain" else 100
+        value = level + 0.01 * seed + (0.3 if stage == "finetune_full" else 0.0)
+        scalars = path / "logs" / stage / "scalars"
+        for name, v in (("train/episode_reward", value), ("eval/return", value), ("train/success", 0.5),
+                        ("explore/impacts", 10 * level + seed), ("explore/cube_displacement", 0.1),
+                        ("explore/sound_fraction", 0.2)):
+            if name.startswith("explore") and stage != "pretrain":
+                continue
+            (scalars / name).parent.mkdir(parents=True, exist_ok=True)
+            (scalars / f"{name}.csv").write_text("".join(f"{f},{v}\n" for f in range(10, total + 1, 10)))
+        summary[stage] = {"frames": total, "final_return": value, "final_success": 0.5}
+    (path / "summary.json").write_text(json.dumps(summary))
+    (path / "config.yaml").write_text("preset: {pretrain_frames: 200, finetune_frames: 100, encoder: lite, "
+                                      "batch_size: 8}\n")
+    (path / "provenance.json").write_text(json.dumps([{"commit": "abc123", "machine": "test box"}]))
+
+
+def test_report_from_synthetic_runs(tmp_path):
+    root = tmp_path / "runs"
+    for seed in range(3):
+        for agent, level in (("ddpg", -1.0), ("icm", -0.5), ("iscm", 0.0), ("iscm_reg", 0.0)):
+            _fake_run(root, agent, seed, level)
+    out = tmp_path / "docs"
+    results = make_report(root, "cpu", out / "figures", out / "results.md", bins=4, command="report")
+    text = results.read_text()
+    for name in ("fig2_pretrain_extrinsic", "fig3_finetune", "fig4_discriminator_vs_regressor", "fig5_exploration"):
+        assert (out / "figures" / f"{name}.png").stat().st_size > 5000
+        assert f"](figures/{name}.png)" in text
+    assert "`abc123`" in text and "test box" in text
+    # ISCM-PR sits at 0.0 + 0.01 * seed: mean 0.01 over seeds 0, 1, 2.
+    row = next(ln for ln in text.splitlines() if ln.startswith("| ISCM-PR |"))
+    assert row.split("|")[2].strip() == "3" and row.split("|")[3].strip().startswith("0.01 ±")
+    verdicts = {c: v for c, _, v in claims(*_rows(root))}
+    assert verdicts["Fig. 3: ISCM above ICM"].startswith("holds")
+    assert verdicts["Fig. 4: discriminator and regressor comparable (ISCM vs ISCM/Reg)"].startswith("holds")
+    assert verdicts["Sec. IV: with sound the agent interacts more with the objects"].startswith("holds")
+
+
+def _rows(root):
+    from iscm_torchrl.report import Study, exploration_rows, variant_rows
+
+    study = Study.load(root, "cpu")
+    return variant_rows(study), exploration_rows(study)
+
+
+def test_report_without_runs_is_a_one_line_error(tmp_path):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "iscm_torchrl.report", f"root={tmp_path}"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 2 and "no finished runs" in r.stderr and len(r.stderr.strip().splitlines()) == 1
