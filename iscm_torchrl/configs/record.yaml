@@ -1,0 +1,20 @@
+# python -m iscm_torchrl.record run=runs/study/cpu/iscm/seed0 [stage=finetune_pr] [task=push_out_three]
+defaults:
+  - task: null                 # default: the run's fine-tuning task
+  - _self_
+  - override hydra/job_logging: disabled
+
+run: null                      # a trainer run directory (required)
+stage: finetune_full           # whose policy: finetune_full | finetune_pr | finetune_scratch | pretrain
+seed: 0
+episodes: 1
+out: null                      # default: <run>/episode.mp4
+size: 336                      # pixels, each of the three panels is size x size
+spectrogram_steps: 10          # steps of spectrogram history in the right panel (0.5 s)
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

@@ -1,0 +1,153 @@
+"""An episode of a trained policy as an MP4 whose sound track is the synthesised impact audio.
+
+``python -m iscm_torchrl.record run=runs/study/cpu/iscm/seed0`` loads the run's fine-tuned policy
+(``stage=finetune_full`` by default; ``finetune_pr``, ``finetune_scratch``, or ``pretrain`` for the
+curiosity policy), runs ``episodes`` deterministic episodes on the run's fine-tuning task (or
+``task=``) with sound on, and writes ``<run>/episode.mp4`` (or ``out=``): per control step one
+video frame, left to right
+
+- the agent's 84x84 camera, upscaled (what the policy sees; sound never reaches it),
+- a third-person view (the task's render camera),
+- the spectrogram of the last ``spectrogram_steps`` steps scrolling right to left (low
+  frequencies at the bottom, the newest step at the right edge),
+
+at the control frequency (20 frames/s), with each step's audio under its frame (the audio of a
+step is the sound of the motion that led to the frame shown). ffmpeg is imageio-ffmpeg's bundled one.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+import hydra
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+STAGES = ("finetune_full", "finetune_pr", "finetune_scratch", "pretrain")
+
+
+def spectrogram_panel(spectrograms: torch.Tensor, size: int) -> np.ndarray:
+    """Steps' spectrograms [K, F, T] in [-1, 1] side by side as an RGB image [size, size, 3] (uint8,
+    magma colour map, low frequencies at the bottom)."""
+    from matplotlib import colormaps
+
+    strip = torch.cat(list(spectrograms), dim=-1).flip(0)[None, None]  # [1, 1, F, K * T]
+    strip = torch.nn.functional.interpolate(strip, size=(size, size), mode="nearest")[0, 0]
+    rgb = colormaps["magma"](((strip.cpu().numpy() + 1) / 2).clip(0, 1))[..., :3]
+    return (rgb * 255).round().astype(np.uint8)
+
+
+def upscale(image: torch.Tensor, size: int) -> np.ndarray:
+    """An image [3, H, W] (uint8) resized to [size, size, 3] (nearest: the agent's pixels stay pixels)."""
+    out = torch.nn.functional.interpolate(image[None].float(), size=(size, size), mode="nearest")[0]
+    return out.permute(1, 2, 0).round().to(torch.uint8).cpu().numpy()
+
+
+def policy_checkpoint(run: Path, stage: str) -> Path:
+    """The final checkpoint of ``run``'s ``stage``; FileNotFoundError naming the finished stages."""
+    path = run / "checkpoints" / f"{stage}_final.pt"
+    if not path.exists():
+        done = [s for s in STAGES if (run / "checkpoints" / f"{s}_final.pt").exists()]
+        raise FileNotFoundError(f"{path} does not exist; finished stages in {run}: {', '.join(done) or 'none'}")
+    return path
+
+
+def load_policy(run: Path, stage: str, action_dim: int, in_channels: int):
+    """The deterministic acting policy (encoder and actor) of ``run``'s ``stage`` checkpoint."""
+    from iscm_torchrl import checkpoint
+    from iscm_torchrl.networks import make_agent_modules
+    from iscm_torchrl.train import build_policy
+
+    path = policy_checkpoint(run, stage)
+    preset = OmegaConf.load(run / "config.yaml").preset
+    modules = make_agent_modules(action_dim, preset.encoder, in_channels=in_channels, hidden=preset.hidden)
+    state = checkpoint.load(path)["modules"]
+    modules.encoder.load_state_dict(state["encoder"])
+    modules.actor.load_state_dict(state["actor"])
+    return build_policy(modules)
+
+
+def record(run: Path, stage: str, task: DictConfig | None, seed: int, episodes: int, out: Path, size: int,
+           spectrogram_steps: int) -> dict[str, float]:
+    """Write the MP4; returns its number of frames, seconds, steps with sound and successes."""
+    import imageio_ffmpeg
+    from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+    from iscm_torchrl.envs import make_env
+    from iscm_torchrl.listen import write_wav
+
+    if task is None:  # the run's fine-tuning task
+        task = OmegaConf.load(Path(__file__).with_name("configs") / "task" /
+                              f"{OmegaConf.load(run / 'config.yaml').finetune_task}.yaml")
+    env = make_env(task.env_id, sound=True, seed=seed, control_mode=task.control_mode,
+                   render_mode="rgb_array")
+    policy = load_policy(run, stage, env.action_spec.shape[-1], env.observation_spec["pixels"].shape[-3])
+    views, steps = [], []  # per step: the render camera's image after it, and the step's "next" entries
+    keys = ("pixels", "spectrogram", "audio", "sound_event", "success")
+    torch.manual_seed(seed)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        for _ in range(episodes):
+            td = env.reset()
+            for _ in range(env.max_episode_steps):
+                td = env.step(policy(td))
+                views.append(env.base_env.maniskill_env.render()[0])
+                steps.append(td["next"].select(*keys)[0])
+                if td["next", "done"].any():
+                    break
+                td = step_mdp(td)
+    nxt = torch.stack(steps)  # [T]: all episodes' steps
+    spec = nxt["spectrogram"][:, -1]  # [T, F, F]: each step's own, the newest of the stack
+    history = torch.cat([torch.full((spectrogram_steps - 1, *spec.shape[1:]), -1.0), spec])
+    frames = []
+    for t in range(len(steps)):
+        agent = upscale(nxt["pixels"][t, -3:], size)
+        view = upscale(torch.as_tensor(views[t]).permute(2, 0, 1), size)
+        frames.append(np.concatenate([agent, view, spectrogram_panel(history[t:t + spectrogram_steps], size)], 1))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    audio_tf = env.transform[0]
+    fps = env.base_env.maniskill_env.control_freq
+    with tempfile.TemporaryDirectory() as tmp:
+        wav = str(Path(tmp) / "audio.wav")
+        write_wav(wav, nxt["audio"].reshape(-1), audio_tf.sample_rate)
+        writer = imageio_ffmpeg.write_frames(str(out), (frames[0].shape[1], frames[0].shape[0]), fps=fps,
+                                             audio_path=wav, audio_codec="aac", macro_block_size=8, ffmpeg_log_level="error",
+                                             output_params=["-shortest"])
+        writer.send(None)
+        for frame in frames:
+            writer.send(np.ascontiguousarray(frame))
+        writer.close()
+    env.close()
+    return {"frames": len(frames), "seconds": len(frames) / fps, "steps_with_sound": int(nxt["sound_event"][:, -1].sum()),
+            "successes": int(nxt["success"].sum())}
+
+
+@hydra.main(config_path="configs", config_name="record", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    run = Path(cfg.run) if cfg.run else None
+    if run is None or not (run / "config.yaml").exists():
+        print(f"error: run={cfg.run} is not a run directory (no config.yaml); pass run=<dir> of a trainer run",
+              file=sys.stderr)
+        raise SystemExit(2)
+    if cfg.stage not in STAGES:
+        print(f"error: unknown stage {cfg.stage!r}; allowed: {', '.join(STAGES)}", file=sys.stderr)
+        raise SystemExit(2)
+    if int(cfg.episodes) < 1:
+        print(f"error: episodes must be at least 1, got {cfg.episodes}", file=sys.stderr)
+        raise SystemExit(2)
+    out = Path(cfg.out) if cfg.out else run / "episode.mp4"
+    try:
+        policy_checkpoint(run, cfg.stage)
+    except FileNotFoundError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    stats = record(run, cfg.stage, cfg.get("task"), int(cfg.seed), int(cfg.episodes), out, int(cfg.size),
+                   int(cfg.spectrogram_steps))
+    print(f"{out}: {stats['frames']} frames ({stats['seconds']:.1f} s), {stats['steps_with_sound']} steps with "
+          f"sound, {stats['successes']} successes")
+
+
+if __name__ == "__main__":
+    main()
