@@ -134,9 +134,10 @@ def main(cfg: DictConfig) -> None:
     if cfg.stage not in STAGES:
         print(f"error: unknown stage {cfg.stage!r}; allowed: {', '.join(STAGES)}", file=sys.stderr)
         raise SystemExit(2)
-    if int(cfg.episodes) < 1:
-        print(f"error: episodes must be at least 1, got {cfg.episodes}", file=sys.stderr)
-        raise SystemExit(2)
+    for key, least in (("episodes", 1), ("size", 16), ("spectrogram_steps", 1)):
+        if int(cfg[key]) < least:
+            print(f"error: {key} must be at least {least}, got {cfg[key]}", file=sys.stderr)
+            raise SystemExit(2)
     out = Path(cfg.out) if cfg.out else run / "episode.mp4"
     try:
         policy_checkpoint(run, cfg.stage)

@@ -37,3 +37,5 @@ def test_record_bad_input_is_one_line_and_exit_2(tmp_path):
     assert r.returncode == 2 and "finished stages" in r.stderr and "Traceback" not in r.stderr
     r = run("record", f"run={tmp_path}", "stage=best")
     assert r.returncode == 2 and "allowed" in r.stderr
+    r = run("record", f"run={tmp_path}", "size=0")
+    assert r.returncode == 2 and "size must be at least 16" in r.stderr
