@@ -24,9 +24,9 @@ STAT_NAMES = ("impacts", "cube_displacement", "sound_fraction")
 class EpisodeStats:
     """Running per-env sums; :meth:`update` returns the statistics of the episodes a batch finished.
 
-    Batches are ``[N, T]`` tensordicts from a collector (``("next", "impact_impulse")`` [N, T, C, S],
-    ``("next", "cube_displacement")`` [N, T, C], optionally ``("next", "sound_event")`` [N, T, k] (k stacked steps, the last is the step's own),
-    ``("next", "done")`` [N, T, 1]).
+    Batches are ``[N, T]`` tensordicts from a collector: ``("next", "impact_impulse")``
+    [N, T, C, S], ``("next", "cube_displacement")`` [N, T, C], ``("next", "done")`` [N, T, 1] and,
+    with sound, ``("next", "sound_event")`` [N, T, k] (k stacked steps, the last is the step's own).
     """
 
     def __init__(self) -> None:
@@ -39,25 +39,26 @@ class EpisodeStats:
         nxt = batch["next"]
         if "impact_impulse" not in nxt.keys():
             return {}
-        impacts = (nxt["impact_impulse"].sum(-1) > 0).sum(-1).double()  # [N, T]
+        # To the CPU once: the loop below reads one time step at a time.
+        impacts = (nxt["impact_impulse"].sum(-1) > 0).sum(-1).double().cpu()  # [N, T]
         # sound_event [N, T, k]: CatFrames stacks k steps, the step's own is the last.
-        sound = nxt["sound_event"][..., -1].double() if "sound_event" in nxt.keys() else None
-        done = nxt["done"].reshape(impacts.shape)
-        displacement = nxt["cube_displacement"].sum(-1).double() if "cube_displacement" in nxt.keys() else None
+        sound = nxt["sound_event"][..., -1].double().cpu() if "sound_event" in nxt.keys() else None
+        done = nxt["done"].reshape(impacts.shape).cpu()
+        displacement = nxt["cube_displacement"].sum(-1).double().cpu() if "cube_displacement" in nxt.keys() else None
         n = impacts.shape[0]
         if self._steps is None or self._steps.shape[0] != n:
             self._impacts, self._sound, self._steps = (torch.zeros(n, dtype=torch.float64) for _ in range(3))
         out: dict[str, list[float]] = {name: [] for name in STAT_NAMES}
         for t in range(impacts.shape[1]):  # a Python loop over time: episodes end at any step
-            self._impacts += impacts[:, t].cpu()
+            self._impacts += impacts[:, t]
             self._steps += 1
             if sound is not None:
-                self._sound += sound[:, t].cpu()
-            ended = done[:, t].cpu()
+                self._sound += sound[:, t]
+            ended = done[:, t]
             if ended.any():
                 out["impacts"] += self._impacts[ended].tolist()
                 if displacement is not None:
-                    out["cube_displacement"] += displacement[:, t].cpu()[ended].tolist()
+                    out["cube_displacement"] += displacement[ended, t].tolist()
                 if sound is not None:
                     out["sound_fraction"] += (self._sound[ended] / self._steps[ended]).tolist()
                 for acc in (self._impacts, self._sound, self._steps):

@@ -15,13 +15,14 @@ _REPO = Path(__file__).resolve().parent.parent
 
 @functools.cache
 def commit() -> str:
-    """The git commit of this checkout (``<sha>``, with ``-dirty`` if tracked files changed), or
+    """The git commit of this checkout (``<sha>``, with ``-dirty`` if files differ from it: changed,
+    or new and not ignored), or
     ``unknown`` outside a git checkout. Read once per process: a long process (a multirun) runs
     the code it loaded at its start, whatever the checkout holds later."""
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=_REPO, capture_output=True, text=True,
                              check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=_REPO,
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=_REPO,
                                capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"

@@ -25,8 +25,10 @@ import hydra
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
 
-STAGES = ("finetune_full", "finetune_pr", "finetune_scratch", "pretrain")
+from iscm_torchrl.config_check import ConfigError, check_argv
+from iscm_torchrl.train import STAGE_NAMES, load_acting_policy, task_config
 
 
 def spectrogram_panel(spectrograms: torch.Tensor, size: int) -> np.ndarray:
@@ -50,44 +52,18 @@ def policy_checkpoint(run: Path, stage: str) -> Path:
     """The final checkpoint of ``run``'s ``stage``; FileNotFoundError naming the finished stages."""
     path = run / "checkpoints" / f"{stage}_final.pt"
     if not path.exists():
-        done = [s for s in STAGES if (run / "checkpoints" / f"{s}_final.pt").exists()]
+        done = [s for s in STAGE_NAMES if (run / "checkpoints" / f"{s}_final.pt").exists()]
         raise FileNotFoundError(f"{path} does not exist; finished stages in {run}: {', '.join(done) or 'none'}")
     return path
 
 
-def load_policy(run: Path, stage: str, action_dim: int, in_channels: int):
-    """The deterministic acting policy (encoder and actor) of ``run``'s ``stage`` checkpoint."""
-    from iscm_torchrl import checkpoint
-    from iscm_torchrl.networks import make_agent_modules
-    from iscm_torchrl.train import build_policy
-
-    path = policy_checkpoint(run, stage)
-    preset = OmegaConf.load(run / "config.yaml").preset
-    modules = make_agent_modules(action_dim, preset.encoder, in_channels=in_channels, hidden=preset.hidden)
-    state = checkpoint.load(path)["modules"]
-    modules.encoder.load_state_dict(state["encoder"])
-    modules.actor.load_state_dict(state["actor"])
-    return build_policy(modules)
-
-
-def record(run: Path, stage: str, task: DictConfig | None, seed: int, episodes: int, out: Path, size: int,
-           spectrogram_steps: int) -> dict[str, float]:
-    """Write the MP4; returns its number of frames, seconds, steps with sound and successes."""
-    import imageio_ffmpeg
+def rollout(env, policy, episodes: int) -> tuple[TensorDictBase, list[torch.Tensor]]:
+    """Deterministic episodes: each step's ``next`` entries stacked [T] (all episodes), and the
+    render camera's image [H, W, 3] after each step."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-    from iscm_torchrl.envs import make_env
-    from iscm_torchrl.listen import write_wav
-
-    if task is None:  # the run's fine-tuning task
-        task = OmegaConf.load(Path(__file__).with_name("configs") / "task" /
-                              f"{OmegaConf.load(run / 'config.yaml').finetune_task}.yaml")
-    env = make_env(task.env_id, sound=True, seed=seed, control_mode=task.control_mode,
-                   render_mode="rgb_array")
-    policy = load_policy(run, stage, env.action_spec.shape[-1], env.observation_spec["pixels"].shape[-3])
-    views, steps = [], []  # per step: the render camera's image after it, and the step's "next" entries
+    views, steps = [], []
     keys = ("pixels", "spectrogram", "audio", "sound_event", "success")
-    torch.manual_seed(seed)
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         for _ in range(episodes):
             td = env.reset()
@@ -98,56 +74,95 @@ def record(run: Path, stage: str, task: DictConfig | None, seed: int, episodes: 
                 if td["next", "done"].any():
                     break
                 td = step_mdp(td)
-    nxt = torch.stack(steps)  # [T]: all episodes' steps
-    spec = nxt["spectrogram"][:, -1]  # [T, F, F]: each step's own, the newest of the stack
+    return torch.stack(steps), views
+
+
+def video_frames(steps: TensorDictBase, views: list[torch.Tensor], size: int,
+                 spectrogram_steps: int) -> list[np.ndarray]:
+    """One RGB frame [size, 3 * size, 3] a step: agent camera | render camera | spectrogram history."""
+    spec = steps["spectrogram"][:, -1]  # [T, F, F]: each step's own, the newest of the stack
     history = torch.cat([torch.full((spectrogram_steps - 1, *spec.shape[1:]), -1.0), spec])
-    frames = []
-    for t in range(len(steps)):
-        agent = upscale(nxt["pixels"][t, -3:], size)
-        view = upscale(torch.as_tensor(views[t]).permute(2, 0, 1), size)
-        frames.append(np.concatenate([agent, view, spectrogram_panel(history[t:t + spectrogram_steps], size)], 1))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    audio_tf = env.transform[0]
-    fps = env.base_env.maniskill_env.control_freq
+    return [np.concatenate([upscale(steps["pixels"][t, -3:], size),
+                            upscale(torch.as_tensor(views[t]).permute(2, 0, 1), size),
+                            spectrogram_panel(history[t:t + spectrogram_steps], size)], axis=1)
+            for t in range(len(steps))]
+
+
+def write_mp4(path: Path, frames: list[np.ndarray], audio: torch.Tensor, sample_rate: int, fps: int) -> None:
+    """H.264 video of ``frames`` at ``fps`` with mono ``audio`` [samples] (full scale) as AAC."""
+    import imageio_ffmpeg
+
+    from iscm_torchrl.listen import write_wav
+
+    path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         wav = str(Path(tmp) / "audio.wav")
-        write_wav(wav, nxt["audio"].reshape(-1), audio_tf.sample_rate)
-        writer = imageio_ffmpeg.write_frames(str(out), (frames[0].shape[1], frames[0].shape[0]), fps=fps,
-                                             audio_path=wav, audio_codec="aac", macro_block_size=8, ffmpeg_log_level="error",
+        write_wav(wav, audio, sample_rate)
+        height, width = frames[0].shape[:2]
+        writer = imageio_ffmpeg.write_frames(str(path), (width, height), fps=fps, audio_path=wav, audio_codec="aac",
+                                             macro_block_size=8, ffmpeg_log_level="error",
                                              output_params=["-shortest"])
         writer.send(None)
         for frame in frames:
             writer.send(np.ascontiguousarray(frame))
         writer.close()
+
+
+def record(run: Path, stage: str, task: DictConfig | None, seed: int, episodes: int, out: Path, size: int,
+           spectrogram_steps: int) -> dict[str, float]:
+    """Write the MP4; returns its number of frames, seconds, steps with sound and successes."""
+    from iscm_torchrl.envs import make_env
+    from iscm_torchrl.transforms import ImpactAudio
+
+    run_cfg = OmegaConf.load(run / "config.yaml")
+    task = task_config(run_cfg.finetune_task) if task is None else task
+    env = make_env(task.env_id, sound=True, seed=seed, control_mode=task.control_mode, render_mode="rgb_array")
+    policy = load_acting_policy(policy_checkpoint(run, stage), run_cfg.preset, env)
+    torch.manual_seed(seed)
+    steps, views = rollout(env, policy, episodes)
+    sample_rate = next(t for t in env.transform if isinstance(t, ImpactAudio)).sample_rate
+    fps = env.base_env.maniskill_env.control_freq
+    write_mp4(out, video_frames(steps, views, size, spectrogram_steps), steps["audio"].reshape(-1), sample_rate, fps)
     env.close()
-    return {"frames": len(frames), "seconds": len(frames) / fps, "steps_with_sound": int(nxt["sound_event"][:, -1].sum()),
-            "successes": int(nxt["success"].sum())}
+    return {"frames": len(steps), "seconds": len(steps) / fps,
+            "steps_with_sound": int(steps["sound_event"][:, -1].sum()), "successes": int(steps["success"].sum())}
 
 
 @hydra.main(config_path="configs", config_name="record", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def _main(cfg: DictConfig) -> None:
     run = Path(cfg.run) if cfg.run else None
     if run is None or not (run / "config.yaml").exists():
         print(f"error: run={cfg.run} is not a run directory (no config.yaml); pass run=<dir> of a trainer run",
               file=sys.stderr)
         raise SystemExit(2)
-    if cfg.stage not in STAGES:
-        print(f"error: unknown stage {cfg.stage!r}; allowed: {', '.join(STAGES)}", file=sys.stderr)
+    if cfg.stage not in STAGE_NAMES:
+        print(f"error: unknown stage {cfg.stage!r}; allowed: {', '.join(STAGE_NAMES)}", file=sys.stderr)
         raise SystemExit(2)
-    for key, least in (("episodes", 1), ("size", 16), ("spectrogram_steps", 1)):
-        if int(cfg[key]) < least:
-            print(f"error: {key} must be at least {least}, got {cfg[key]}", file=sys.stderr)
+    for key, least in (("episodes", 1), ("size", 16), ("spectrogram_steps", 1), ("seed", 0)):
+        if not isinstance(cfg[key], int) or cfg[key] < least:
+            print(f"error: {key} must be a whole number of at least {least}, got {cfg[key]!r}", file=sys.stderr)
             raise SystemExit(2)
+    if cfg.size % 8:  # the H.264 encoder's macro blocks
+        print(f"error: size must be a multiple of 8, got {cfg.size}", file=sys.stderr)
+        raise SystemExit(2)
     out = Path(cfg.out) if cfg.out else run / "episode.mp4"
     try:
         policy_checkpoint(run, cfg.stage)
     except FileNotFoundError as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
-    stats = record(run, cfg.stage, cfg.get("task"), int(cfg.seed), int(cfg.episodes), out, int(cfg.size),
-                   int(cfg.spectrogram_steps))
+    stats = record(run, cfg.stage, cfg.get("task"), cfg.seed, cfg.episodes, out, cfg.size, cfg.spectrogram_steps)
     print(f"{out}: {stats['frames']} frames ({stats['seconds']:.1f} s), {stats['steps_with_sound']} steps with "
           f"sound, {stats['successes']} successes")
+
+
+def main() -> None:
+    try:  # unknown tasks in one line, before hydra composes anything
+        check_argv(sys.argv[1:], Path(__file__).with_name("configs"))
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+    _main()
 
 
 if __name__ == "__main__":

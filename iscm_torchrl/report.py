@@ -75,11 +75,14 @@ def binned(curve: np.ndarray, total: int, bins: int) -> np.ndarray:
 
 def auc(curve: np.ndarray, total: int) -> float:
     """Area under a (frames, value) curve over [0, total] divided by ``total``: the curve's mean
-    height, held flat before the first and after the last point."""
+    height, held flat before the first and after the last point. Values logged at the same frame
+    (the episodes of one collected batch) are averaged first."""
     if len(curve) == 0:
         return float("nan")
-    x = np.concatenate([[0.0], curve[:, 0], [float(total)]])
-    y = np.concatenate([curve[:1, 1], curve[:, 1], curve[-1:, 1]])
+    frames, index = np.unique(curve[:, 0], return_inverse=True)
+    values = np.bincount(index, curve[:, 1]) / np.bincount(index)
+    x = np.concatenate([[0.0], frames, [float(total)]])
+    y = np.concatenate([values[:1], values, values[-1:]])
     return float(((x[1:] - x[:-1]) * (y[1:] + y[:-1]) / 2).sum() / total)
 
 
@@ -97,7 +100,7 @@ class Study:
         runs: dict[str, dict[int, Path]] = {}
         for agent in AGENT_STAGES:
             for path in sorted((base / agent).glob("seed*")):
-                if (path / "summary.json").exists():
+                if path.name[4:].isdigit() and (path / "summary.json").exists():
                     runs.setdefault(agent, {})[int(path.name[4:])] = path
         return cls(Path(root), preset, runs)
 
@@ -108,6 +111,10 @@ class Study:
             if stage in json.loads((path / "summary.json").read_text()):
                 out[seed] = path
         return out
+
+    def seeds(self) -> int:
+        """The number of seeds of the study (one more than the largest seed found)."""
+        return 1 + max(seed for runs in self.runs.values() for seed in runs)
 
     def frames(self, stage: str) -> int:
         """The stage's frame count (from any finished run's summary)."""
@@ -163,7 +170,8 @@ def exploration_rows(study: Study) -> dict[str, dict[str, list[float]]]:
             reward = read_scalar(path, "pretrain", "train/episode_reward")[:, 1]
             metrics["episodes"].append(float(len(reward)))
             metrics["extrinsic_return"].append(float(reward.mean()))
-            metrics["successes_per_100"].append(100 * float(read_scalar(path, "pretrain", "train/success")[:, 1].mean()))
+            success = read_scalar(path, "pretrain", "train/success")[:, 1]
+            metrics["successes_per_100"].append(100 * float(success.mean()))
             for name, _ in EXPLORE:
                 v = read_scalar(path, "pretrain", f"explore/{name}")[:, 1]
                 metrics[name].append(float(v.mean()) if len(v) else float("nan"))
@@ -173,10 +181,14 @@ def exploration_rows(study: Study) -> dict[str, dict[str, list[float]]]:
 
 def compare(a: list[float], b: list[float]) -> tuple[float, float]:
     """Mean of a minus mean of b, and the half-width of its 95% Welch confidence interval (NaN
-    when either side has fewer than two seeds)."""
+    when either side has fewer than two seeds). NaN values (a statistic a run did not log) are
+    left out."""
     from scipy import stats
 
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    a, b = (np.asarray(x, dtype=np.float64) for x in (a, b))
+    a, b = a[~np.isnan(a)], b[~np.isnan(b)]
+    if len(a) == 0 or len(b) == 0:
+        return float("nan"), float("nan")
     diff = float(a.mean() - b.mean())
     if len(a) < 2 or len(b) < 2:
         return diff, float("nan")
@@ -190,14 +202,19 @@ def compare(a: list[float], b: list[float]) -> tuple[float, float]:
 
 def verdict(diff: float, half: float, expect: str) -> str:
     """How a difference (with its CI half-width) bears on a claim that it is ``"positive"`` or
-    ``"zero"`` (comparable)."""
+    ``"zero"`` (comparable). With 3 seeds an interval is wide: "no difference detected" is not
+    evidence of equivalence, and the verdict says so."""
+    if np.isnan(diff):
+        return "no data"
     if np.isnan(half):
-        direction = "in the claimed direction" if (diff > 0) == (expect == "positive") else "against the claim"
-        return f"fewer than 2 seeds a side: no interval; the difference is {direction}" if expect == "positive" \
-            else "fewer than 2 seeds a side: no interval"
+        if expect == "zero":
+            return "fewer than 2 seeds a side: no interval"
+        direction = "in the claimed direction" if diff > 0 else "against the claim"
+        return f"fewer than 2 seeds a side: no interval; the difference is {direction}"
     lo, hi = diff - half, diff + half
     if expect == "zero":
-        return "holds (the interval contains 0)" if lo <= 0 <= hi else "does not hold (the interval excludes 0)"
+        return ("consistent: no difference detected (the interval contains 0; not a test of equivalence)"
+                if lo <= 0 <= hi else "does not hold (the interval excludes 0)")
     if lo > 0:
         return "holds (the interval is above 0)"
     if hi < 0:
@@ -212,8 +229,9 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str]]:
 
     def check(text: str, a: list[float], b: list[float], label: str, expect: str = "positive") -> None:
         diff, half = compare(a, b)
-        numbers = f"{label}: {diff:+.3f}" + ("" if np.isnan(half) else f" +- {half:.3f}") + \
-            f" ({len(a)} vs {len(b)} seeds)"
+        seeds = [int(np.count_nonzero(~np.isnan(np.asarray(x, dtype=np.float64)))) for x in (a, b)]
+        numbers = f"{label}: {diff:+.3f}" + ("" if np.isnan(half) else f" ± {half:.3f}") + \
+            f" ({seeds[0]} vs {seeds[1]} seeds)"
         out.append((text, numbers, verdict(diff, half, expect)))
 
     if "ICM" in explore and "ISCM" in explore:
@@ -225,7 +243,7 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str]]:
     pre = [v for v in ("ICM", "ICM-PR", "ISCM", "ISCM-PR") if v in variants]
     if "DDPG" in variants:
         for v in pre:
-            check(f"Fig. 3: {v} is far above DDPG from scratch", variants[v]["auc_train"],
+            check(f"Fig. 3: {v} above DDPG from scratch (the paper: far above)", variants[v]["auc_train"],
                   variants["DDPG"]["auc_train"], f"fine-tuning AUC return, {v} - DDPG")
     pairs = [("ISCM", "ICM", "Fig. 3: ISCM above ICM"), ("ISCM-PR", "ICM-PR", "Fig. 3: ISCM-PR above ICM-PR"),
              ("ICM", "ICM-PR", "Fig. 3: pre-trained policies help (ICM above ICM-PR)"),
@@ -248,9 +266,12 @@ def _band(ax, runs: dict[int, Path], stage: str, metric: str, total: int, bins: 
     mean = np.array([m for m, _ in stats])
     half = np.array([h for _, h in stats])
     x = (np.arange(bins) + 0.5) * total / bins
-    ax.plot(x, mean, color=colour, ls="--" if dashed else "-", label=f"{label} (n={len(runs)})")
+    ok = ~np.isnan(mean)  # a window shorter than a collected batch can be empty
+    ax.plot(x[ok], mean[ok], color=colour, ls="--" if dashed else "-", marker="o", ms=2.5,
+            label=f"{label} (n={len(runs)})")
     if not np.isnan(half).all():
-        ax.fill_between(x, mean - half, mean + half, color=colour, alpha=0.15, lw=0)
+        ok &= ~np.isnan(half)
+        ax.fill_between(x[ok], (mean - half)[ok], (mean + half)[ok], color=colour, alpha=0.15, lw=0)
 
 
 def figure_curves(study: Study, variants: tuple[str, ...], title: str, path: Path, bins: int) -> bool:
@@ -309,6 +330,8 @@ def _fmt(values: list[float], digits: int = 2) -> str:
 
 
 def results_markdown(study: Study, figures: list[str], figures_rel: str, command: str) -> str:
+    """The text of ``results.md``: provenance, tables, claims, figure links (``figures_rel``:
+    the figures' folder relative to the document)."""
     variants, explore = variant_rows(study), exploration_rows(study)
     commits, machines = study.provenance()
     cfg_path = next((p / "config.yaml" for runs in study.runs.values() for p in runs.values()), None)
@@ -321,7 +344,7 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
         "# Results: the paper's study at the `%s` preset" % study.preset, "",
         f"Made by `{command}` on {time.strftime('%Y-%m-%d')} at commit `{provenance.commit()}` from the runs "
         f"in `{study.root / study.preset}`, which the study command below made.", "",
-        "```", f"python -m iscm_torchrl.study preset={study.preset} seeds=3", command, "```", "",
+        "```", f"python -m iscm_torchrl.study preset={study.preset} seeds={study.seeds()}", command, "```", "",
         "- Runs made by commit(s): " + (", ".join(f"`{c}`" for c in sorted(commits)) or "not recorded"),
         "- Machine(s): " + ("; ".join(sorted(machines)) or "not recorded"),
     ]
@@ -397,8 +420,11 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
 @hydra.main(config_path="configs", config_name="report", version_base="1.3")
 def _main(cfg: DictConfig) -> None:
     command = f"python -m iscm_torchrl.report preset={cfg.preset.name}"
+    if not isinstance(cfg.bins, int) or cfg.bins < 1:
+        print(f"error: bins must be a whole number of at least 1, got {cfg.bins!r}", file=sys.stderr)
+        raise SystemExit(2)
     try:
-        path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, int(cfg.bins), command)
+        path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, cfg.bins, command)
     except FileNotFoundError as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2) from None

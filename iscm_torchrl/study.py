@@ -62,8 +62,11 @@ def train_command(cfg: DictConfig) -> list[str]:
 
 
 def check_study(cfg: DictConfig) -> None:
-    if int(cfg.seeds) < 1:
-        raise ConfigError(f"seeds must be at least 1, got {cfg.seeds}")
+    """Raise ConfigError naming a bad ``seeds`` or ``agents`` value and what is allowed."""
+    if not isinstance(cfg.seeds, int) or isinstance(cfg.seeds, bool) or cfg.seeds < 1:
+        raise ConfigError(f"seeds must be a whole number of at least 1, got {cfg.seeds!r}")
+    if isinstance(cfg.agents, str):
+        raise ConfigError(f"agents must be a list such as agents=[{cfg.agents}], got the string {cfg.agents!r}")
     unknown = [a for a in cfg.agents if a not in AGENT_STAGES]
     if unknown or not cfg.agents:
         raise ConfigError(f"unknown agents {list(unknown)}; allowed: a non-empty list of {', '.join(AGENT_STAGES)}")

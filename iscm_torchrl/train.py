@@ -9,8 +9,9 @@ run in ``run_dir`` from its checkpoints.
 
 Run directory ``run_dir`` (default ``runs/<task>/<agent>/seed<seed>``): ``config.yaml`` (resolved),
 ``logs/<stage>/scalars/<metric>.csv`` (TorchRL's CSV logger: one file a metric, lines
-``frames,value``), ``checkpoints/<stage>.pt`` (periodic, atomic) and ``<stage>_final.pt``, ``summary.json``, and
-``provenance.json`` (time, commit and machine of every start). Stages: ``pretrain``, ``finetune_full``, ``finetune_pr``, ``finetune_scratch``.
+``frames,value``), ``checkpoints/<stage>.pt`` (periodic, atomic) and ``<stage>_final.pt``,
+``summary.json``, and ``provenance.json`` (time, commit and machine of every start). Stages:
+``pretrain``, ``finetune_full``, ``finetune_pr``, ``finetune_scratch``.
 
 Metrics (CSV names): ``train/episode_reward`` (extrinsic, every finished episode, also in
 pre-training), ``train/success``, ``train/<loss or metric>`` (means over the updates of a batch),
@@ -143,7 +144,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     if final_path.exists():  # done in an earlier run
         return checkpoint.load(final_path)["summary"]
     pretrain = stage == "pretrain"
-    task = cfg.task if pretrain else OmegaConf.load(_config_dir() / "task" / f"{cfg.finetune_task}.yaml")
+    task = cfg.task if pretrain else task_config(cfg.finetune_task)
     total = int(p.pretrain_frames if pretrain else p.finetune_frames)
     seed = int(cfg.seed) + STAGE_NAMES.index(stage) * 1000
 
@@ -176,6 +177,8 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
         checkpoint.set_rng_state(state["rng"])
         updater.generator.set_state(state["augment_rng"])
         truncate_csv_logs(run_dir, stage, counters["frames"])
+    elif cfg.resume:  # killed before its first checkpoint: it starts over, so do its logs
+        truncate_csv_logs(run_dir, stage, 0)
     loggers = build_loggers(cfg, run_dir, stage)
 
     def log(name: str, value: float) -> None:
@@ -307,11 +310,15 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if not cfg.resume and (run_dir / "config.yaml").exists():
         raise ConfigError(f"run_dir {run_dir} holds a run already; continue it with resume=true or pick another "
                           "run_dir")
+    summary_path = run_dir / "summary.json"
+    if cfg.resume and cfg.stage != "eval" and summary_path.exists():
+        done = json.loads(summary_path.read_text())
+        if all(st in done and (run_dir / "checkpoints" / f"{st}_final.pt").exists() for st in stages_for(cfg)):
+            return done  # finished: nothing to run, nothing rewritten (a study's sweep passes over it)
     _check_rendering()
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     _record_provenance(run_dir / "provenance.json")
-    summary_path = run_dir / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     if cfg.stage == "eval":
         summary["eval"] = _eval_snapshot(cfg, snapshot)
@@ -341,18 +348,29 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def _eval_snapshot(cfg: DictConfig, snapshot: Path) -> dict[str, float]:
+    env = build_env(cfg, task_config(cfg.finetune_task), sound=False, seed=int(cfg.seed) + 9000)
+    policy = load_acting_policy(snapshot, cfg.preset, env)
+    ret, success = evaluate(env, policy, int(cfg.preset.eval_episodes))
+    env.close()
+    return {"snapshot": str(snapshot), "return": ret, "success": success}
+
+
+def load_acting_policy(snapshot: Path, preset: DictConfig, env):
+    """The acting policy (encoder, actor, exploration noise: off under a deterministic exploration
+    type) of a checkpoint, with networks of ``preset`` sized for ``env``'s pixels and actions."""
     from iscm_torchrl.networks import make_agent_modules
 
-    p = cfg.preset
-    task = OmegaConf.load(_config_dir() / "task" / f"{cfg.finetune_task}.yaml")
-    env = build_env(cfg, task, sound=False, seed=int(cfg.seed) + 9000)
-    modules = make_agent_modules(env.action_spec.shape[-1], p.encoder, hidden=p.hidden)
+    modules = make_agent_modules(env.action_spec.shape[-1], preset.encoder,
+                                 in_channels=env.observation_spec["pixels"].shape[-3], hidden=preset.hidden)
     state = checkpoint.load(snapshot)["modules"]
     modules.encoder.load_state_dict(state["encoder"])
     modules.actor.load_state_dict(state["actor"])
-    ret, success = evaluate(env, build_policy(modules), int(p.eval_episodes))
-    env.close()
-    return {"snapshot": str(snapshot), "return": ret, "success": success}
+    return build_policy(modules)
+
+
+def task_config(name: str) -> DictConfig:
+    """The task group's config ``configs/task/<name>.yaml`` (``env_id``, ``control_mode``...)."""
+    return OmegaConf.load(_config_dir() / "task" / f"{name}.yaml")
 
 
 def _check_rendering() -> None:

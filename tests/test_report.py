@@ -26,6 +26,9 @@ def test_binned_means_and_auc():
     assert auc(flat, 100) == -1.0
     # Flat at 0 to frame 50, then a ramp to 1 at frame 100: area 25 over 100 frames.
     assert auc(np.array([[50, 0.0], [100, 1.0]]), 100) == pytest.approx(0.25)
+    # The episodes of one batch share a frame count: they are averaged, not dropped.
+    batches = np.array([[50, 0.0], [50, 10.0], [50, 10.0], [50, 0.0], [100, 0.0], [100, 10.0], [100, 10.0], [100, 0.0]])
+    assert auc(batches, 100) == pytest.approx(5.0)
 
 
 def test_welch_difference_and_verdicts():
@@ -34,9 +37,12 @@ def test_welch_difference_and_verdicts():
     assert verdict(diff, half, "positive").startswith("holds")
     assert verdict(-diff, half, "positive").startswith("does not hold")
     assert verdict(0.1, 0.5, "positive").startswith("not shown")
-    assert verdict(0.1, 0.5, "zero").startswith("holds")
+    assert verdict(0.1, 0.5, "zero").startswith("consistent")
     assert verdict(diff, half, "zero").startswith("does not hold")
     assert "no interval" in verdict(*compare([1.0], [0.0]), "positive")
+    # A statistic a run did not log (NaN) is left out, not taken for a missing seed.
+    diff, half = compare([1.0, 1.1, float("nan")], [0.0, 0.1])
+    assert diff == pytest.approx(1.0) and not math.isnan(half)
 
 
 def _fake_run(root: Path, agent: str, seed: int, level: float) -> None:
@@ -78,7 +84,7 @@ def test_report_from_synthetic_runs(tmp_path):
     assert row.split("|")[2].strip() == "3" and row.split("|")[3].strip().startswith("0.01 ±")
     verdicts = {c: v for c, _, v in claims(*_rows(root))}
     assert verdicts["Fig. 3: ISCM above ICM"].startswith("holds")
-    assert verdicts["Fig. 4: discriminator and regressor comparable (ISCM vs ISCM/Reg)"].startswith("holds")
+    assert verdicts["Fig. 4: discriminator and regressor comparable (ISCM vs ISCM/Reg)"].startswith("consistent")
     assert verdicts["Sec. IV: with sound the agent interacts more with the objects"].startswith("holds")
 
 

@@ -21,8 +21,10 @@ def test_study_runs_each_seed_then_skips_what_is_done(tmp_path):
         path = run_dir(tmp_path, "smoke", "ddpg", seed)
         assert json.loads((path / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
         assert run_state(path, "ddpg") == "done"
+    before = (run_dir(tmp_path, "smoke", "ddpg", 0) / "provenance.json").read_text()
     r = study("preset=smoke", "seeds=2", "agents=[ddpg]", f"root={tmp_path}")
     assert r.returncode == 0 and "ddpg seed 1: done" in r.stdout
+    assert (run_dir(tmp_path, "smoke", "ddpg", 0) / "provenance.json").read_text() == before
     assert "Launching" not in r.stdout + r.stderr  # nothing left to run: the trainer is not started
 
 
@@ -46,7 +48,8 @@ def test_dry_run_names_the_trainer_multirun_seed_outermost(tmp_path):
 
 
 def test_bad_study_input_is_one_line_and_exit_2(tmp_path):
-    for args, word in ((["seeds=0"], "seeds"), (["agents=[iscm,sac]"], "agents"), (["preset=huge"], "preset")):
+    for args, word in ((["seeds=0"], "seeds"), (["seeds=abc"], "seeds"), (["agents=[iscm,sac]"], "agents"),
+                       (["agents=iscm"], "agents"), (["preset=huge"], "preset")):
         r = study(*args, f"root={tmp_path}")
         assert r.returncode == 2 and word in r.stderr and "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1

@@ -178,3 +178,17 @@ def test_the_acting_policy_encodes_every_step():
     out = policy(stale)
     assert not torch.equal(out["features"], torch.zeros(1, modules.feature_dim))
     assert torch.allclose(out["features"], modules.encoder.encoder(stale["pixels"]))
+
+
+def test_resume_before_any_checkpoint_starts_the_logs_over(tmp_path):
+    # A run killed before its first checkpoint restarts from frame 0: its old log lines go.
+    run_dir = tmp_path / "run"
+    args = ["agent=ddpg", "preset=smoke", f"run_dir={run_dir}", "preset.checkpoint_every=10000"]
+    assert train(*args).returncode == 0
+    fps = run_dir / "logs" / "finetune_scratch" / "scalars" / "train" / "fps.csv"
+    steps = [s for s, _ in read_csv(fps)]
+    for f in (run_dir / "summary.json", run_dir / "checkpoints" / "finetune_scratch_final.pt"):
+        f.unlink()  # as if killed at the end, before anything was saved
+    r = train(*args, "resume=true")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert [s for s, _ in read_csv(fps)] == steps  # the run again, logged once
