@@ -113,7 +113,15 @@ class Study:
         return out
 
     def seeds(self) -> int:
-        """The number of seeds of the study (one more than the largest seed found)."""
+        """The study's number of seeds: from the ``seed=`` sweep of the command that made its runs
+        (``provenance.json``), else one more than the largest seed found."""
+        for runs in self.runs.values():
+            for path in runs.values():
+                f = path / "provenance.json"
+                for start in json.loads(f.read_text()) if f.exists() else []:
+                    sweep = [a for a in start.get("argv", []) if a.startswith("seed=")]
+                    if sweep:
+                        return len(sweep[0][5:].split(","))
         return 1 + max(seed for runs in self.runs.values() for seed in runs)
 
     def frames(self, stage: str) -> int:
@@ -329,9 +337,9 @@ def _fmt(values: list[float], digits: int = 2) -> str:
     return f"{m:.{digits}f}" if np.isnan(h) else f"{m:.{digits}f} ± {h:.{digits}f}"
 
 
-def results_markdown(study: Study, figures: list[str], figures_rel: str, command: str) -> str:
+def results_markdown(study: Study, figures: list[str], figures_rel: str, command: str, commit: str) -> str:
     """The text of ``results.md``: provenance, tables, claims, figure links (``figures_rel``:
-    the figures' folder relative to the document)."""
+    the figures' folder relative to the document; ``commit``: the report's code)."""
     variants, explore = variant_rows(study), exploration_rows(study)
     commits, machines = study.provenance()
     cfg_path = next((p / "config.yaml" for runs in study.runs.values() for p in runs.values()), None)
@@ -342,7 +350,7 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
         preset = OmegaConf.to_container(OmegaConf.load(cfg_path)).get("preset", {})
     lines = [
         "# Results: the paper's study at the `%s` preset" % study.preset, "",
-        f"Made by `{command}` on {time.strftime('%Y-%m-%d')} at commit `{provenance.commit()}` from the runs "
+        f"Made by `{command}` on {time.strftime('%Y-%m-%d')} at commit `{commit}` from the runs "
         f"in `{study.root / study.preset}`, which the study command below made.", "",
         "```", f"python -m iscm_torchrl.study preset={study.preset} seeds={study.seeds()}", command, "```", "",
         "- Runs made by commit(s): " + (", ".join(f"`{c}`" for c in sorted(commits)) or "not recorded"),
@@ -361,6 +369,8 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
               "*train success*: fraction of training episodes that succeeded.", "",
               "| variant | seeds | final return | final success | AUC return (eval) | AUC return (train) | "
               "train success |", "|---|---:|---:|---:|---:|---:|---:|"]
+    if not variants:
+        lines.append("| (no fine-tuning run has finished yet) | | | | | | |")
     for v, m in variants.items():
         lines.append(f"| {v} | {len(m['final_return'])} | {_fmt(m['final_return'])} | {_fmt(m['final_success'])} | "
                      f"{_fmt(m['auc_eval'])} | {_fmt(m['auc_train'])} | {_fmt(m['train_success'])} |")
@@ -370,6 +380,8 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
               "start at the episode's end (m); *sound*: fraction of steps with a sound event.", "",
               "| agent | seeds | episodes | extrinsic return | successes per 100 episodes | impacts | "
               "displacement (m) | sound |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    if not explore:
+        lines.append("| (no pre-training run has finished yet) | | | | | | | |")
     for a, m in explore.items():
         lines.append(f"| {a} | {len(m['episodes'])} | {_fmt(m['episodes'], 0)} | {_fmt(m['extrinsic_return'], 3)} | "
                      f"{_fmt(m['successes_per_100'], 1)} | {_fmt(m['impacts'])} | {_fmt(m['cube_displacement'], 3)} | "
@@ -378,7 +390,8 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
               "Each claim, the difference it rests on (mean ± half-width of the 95% Welch interval), and "
               "the verdict. *Not shown* means the seeds do not separate the two sides.", "",
               "| claim | numbers | verdict |", "|---|---|---|"]
-    lines += [f"| {c} | {n} | {v} |" for c, n, v in claims(variants, explore)]
+    checked = claims(variants, explore)
+    lines += [f"| {c} | {n} | {v} |" for c, n, v in checked] or ["| (no claim has both its sides finished yet) | | |"]
     lines += ["", "## Figures", ""]
     lines += [f"![{f}]({figures_rel}/{f})" for f in figures]
     return "\n".join(lines) + "\n"
@@ -390,6 +403,7 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
     import matplotlib
 
     matplotlib.use("Agg")
+    commit = provenance.commit()  # before this report writes anything into the checkout
     study = Study.load(root, preset)
     if not study.runs:
         raise FileNotFoundError(f"no finished runs under {Path(root) / preset}; run python -m iscm_torchrl.study "
@@ -413,7 +427,7 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
             figures.append(name)
     results.parent.mkdir(parents=True, exist_ok=True)
     figures_rel = os.path.relpath(figures_dir.resolve(), results.parent.resolve())  # links from the markdown
-    results.write_text(results_markdown(study, figures, figures_rel, command))
+    results.write_text(results_markdown(study, figures, figures_rel, command, commit))
     return results
 
 
