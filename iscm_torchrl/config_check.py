@@ -6,15 +6,20 @@ half-made run behind; ``iscm_torchrl.train`` prints ``error: <message>`` and exi
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import re
+import sys
 from pathlib import Path
+from typing import Any, Callable
 
 import torch
 
 from omegaconf import DictConfig
 
-__all__ = ["ConfigError", "check_argv", "check_config", "GROUPS"]
+__all__ = ["ConfigError", "check_argv", "check_config", "exit_on_config_error", "run_checked", "GROUPS"]
+
+CONFIG_DIR = Path(__file__).with_name("configs")
 
 GROUPS = ("task", "agent", "preset")
 STAGES = ("all", "pretrain", "finetune", "eval")
@@ -25,6 +30,28 @@ POSITIVE = ("pretrain_frames", "finetune_frames", "frames_per_batch", "batch_siz
 
 class ConfigError(ValueError):
     """A bad command-line or config value; the message names it and what is allowed."""
+
+
+def exit_on_config_error(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Decorator: a ConfigError raised by ``fn`` prints ``error: <message>`` and exits with code 2
+    (no traceback). Put it under ``@hydra.main``, which would report the exception at length."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except ConfigError as e:
+            print(f"error: {e}", file=sys.stderr)
+            raise SystemExit(2) from None
+
+    return wrapper
+
+
+def run_checked(app: Callable[[], None]) -> None:
+    """Check the command line's ``group=option`` arguments (:func:`check_argv`), then run the
+    hydra ``app``: a bad option is one line and exit code 2, before hydra composes anything."""
+    exit_on_config_error(check_argv)(sys.argv[1:], CONFIG_DIR)
+    app()
 
 
 def _options(config_dir: Path, group: str) -> list[str]:

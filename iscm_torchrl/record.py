@@ -17,7 +17,6 @@ step is the sound of the motion that led to the frame shown). ffmpeg is imageio-
 
 from __future__ import annotations
 
-import sys
 import tempfile
 from pathlib import Path
 
@@ -27,7 +26,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 
-from iscm_torchrl.config_check import ConfigError, check_argv
+from iscm_torchrl.config_check import ConfigError, exit_on_config_error, run_checked
 from iscm_torchrl.train import STAGE_NAMES, load_acting_policy, task_config
 
 
@@ -129,40 +128,30 @@ def record(run: Path, stage: str, task: DictConfig | None, seed: int, episodes: 
 
 
 @hydra.main(config_path="configs", config_name="record", version_base="1.3")
+@exit_on_config_error
 def _main(cfg: DictConfig) -> None:
     run = Path(cfg.run) if cfg.run else None
     if run is None or not (run / "config.yaml").exists():
-        print(f"error: run={cfg.run} is not a run directory (no config.yaml); pass run=<dir> of a trainer run",
-              file=sys.stderr)
-        raise SystemExit(2)
+        raise ConfigError(f"run={cfg.run} is not a run directory (no config.yaml); pass run=<dir> of a trainer run")
     if cfg.stage not in STAGE_NAMES:
-        print(f"error: unknown stage {cfg.stage!r}; allowed: {', '.join(STAGE_NAMES)}", file=sys.stderr)
-        raise SystemExit(2)
+        raise ConfigError(f"unknown stage {cfg.stage!r}; allowed: {', '.join(STAGE_NAMES)}")
     for key, least in (("episodes", 1), ("size", 16), ("spectrogram_steps", 1), ("seed", 0)):
         if not isinstance(cfg[key], int) or cfg[key] < least:
-            print(f"error: {key} must be a whole number of at least {least}, got {cfg[key]!r}", file=sys.stderr)
-            raise SystemExit(2)
+            raise ConfigError(f"{key} must be a whole number of at least {least}, got {cfg[key]!r}")
     if cfg.size % 8:  # the H.264 encoder's macro blocks
-        print(f"error: size must be a multiple of 8, got {cfg.size}", file=sys.stderr)
-        raise SystemExit(2)
-    out = Path(cfg.out) if cfg.out else run / "episode.mp4"
+        raise ConfigError(f"size must be a multiple of 8, got {cfg.size}")
     try:
         policy_checkpoint(run, cfg.stage)
     except FileNotFoundError as e:
-        print(f"error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
+        raise ConfigError(str(e)) from None
+    out = Path(cfg.out) if cfg.out else run / "episode.mp4"
     stats = record(run, cfg.stage, cfg.get("task"), cfg.seed, cfg.episodes, out, cfg.size, cfg.spectrogram_steps)
     print(f"{out}: {stats['frames']} frames ({stats['seconds']:.1f} s), {stats['steps_with_sound']} steps with "
           f"sound, {stats['successes']} successes")
 
 
 def main() -> None:
-    try:  # unknown tasks in one line, before hydra composes anything
-        check_argv(sys.argv[1:], Path(__file__).with_name("configs"))
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
-    _main()
+    run_checked(_main)
 
 
 if __name__ == "__main__":

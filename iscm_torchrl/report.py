@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from iscm_torchrl import provenance
+from iscm_torchrl.config_check import ConfigError, exit_on_config_error, run_checked
 from iscm_torchrl.study import AGENT_STAGES, VARIANTS
 
 # The paper's colours: ICM orange, ISCM green, ISCM/Reg red, DDPG grey; -PR dashed.
@@ -337,6 +337,16 @@ def _fmt(values: list[float], digits: int = 2) -> str:
     return f"{m:.{digits}f}" if np.isnan(h) else f"{m:.{digits}f} ± {h:.{digits}f}"
 
 
+def markdown_table(header: list[str], rows: list[list[str]], empty: str = "none",
+                   numeric_from: int = 1) -> list[str]:
+    """A markdown table (columns from ``numeric_from`` on right-aligned); one row saying ``empty``
+    when there are no rows."""
+    lines = ["| " + " | ".join(header) + " |",
+             "|" + "|".join("---:" if i >= numeric_from else "---" for i in range(len(header))) + "|"]
+    rows = rows or [[f"({empty})"] + [""] * (len(header) - 1)]
+    return lines + ["| " + " | ".join(row) + " |" for row in rows]
+
+
 def results_markdown(study: Study, figures: list[str], figures_rel: str, command: str, commit: str) -> str:
     """The text of ``results.md``: provenance, tables, claims, figure links (``figures_rel``:
     the figures' folder relative to the document; ``commit``: the report's code)."""
@@ -366,32 +376,27 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
               "Mean ± 95% confidence interval over seeds (no interval with one seed). *Final*: the last "
               "evaluation (deterministic policy); *AUC*: the area under the return curve divided by the "
               "frames (the curve's mean height; eval: the evaluations, train: the training episodes); "
-              "*train success*: fraction of training episodes that succeeded.", "",
-              "| variant | seeds | final return | final success | AUC return (eval) | AUC return (train) | "
-              "train success |", "|---|---:|---:|---:|---:|---:|---:|"]
-    if not variants:
-        lines.append("| (no fine-tuning run has finished yet) | | | | | | |")
-    for v, m in variants.items():
-        lines.append(f"| {v} | {len(m['final_return'])} | {_fmt(m['final_return'])} | {_fmt(m['final_success'])} | "
-                     f"{_fmt(m['auc_eval'])} | {_fmt(m['auc_train'])} | {_fmt(m['train_success'])} |")
+              "*train success*: fraction of training episodes that succeeded.", ""]
+    rows = [[v, str(len(m["final_return"])), _fmt(m["final_return"]), _fmt(m["final_success"]), _fmt(m["auc_eval"]),
+             _fmt(m["auc_train"]), _fmt(m["train_success"])] for v, m in variants.items()]
+    header = ["variant", "seeds", "final return", "final success", "AUC return (eval)", "AUC return (train)",
+              "train success"]
+    lines += markdown_table(header, rows, "no fine-tuning run has finished yet")
     lines += ["", "## Pre-training exploration (task `push_out_three`, with sound; extrinsic reward never used)", "",
               "Per seed the mean over its pre-training episodes, then mean ± 95% CI over seeds. *Impacts*: "
               "(step, cube) pairs with an impact; *displacement*: summed xy distance of the cubes from their "
-              "start at the episode's end (m); *sound*: fraction of steps with a sound event.", "",
-              "| agent | seeds | episodes | extrinsic return | successes per 100 episodes | impacts | "
-              "displacement (m) | sound |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    if not explore:
-        lines.append("| (no pre-training run has finished yet) | | | | | | | |")
-    for a, m in explore.items():
-        lines.append(f"| {a} | {len(m['episodes'])} | {_fmt(m['episodes'], 0)} | {_fmt(m['extrinsic_return'], 3)} | "
-                     f"{_fmt(m['successes_per_100'], 1)} | {_fmt(m['impacts'])} | {_fmt(m['cube_displacement'], 3)} | "
-                     f"{_fmt(m['sound_fraction'], 3)} |")
+              "start at the episode's end (m); *sound*: fraction of steps with a sound event.", ""]
+    rows = [[a, str(len(m["episodes"])), _fmt(m["episodes"], 0), _fmt(m["extrinsic_return"], 3),
+             _fmt(m["successes_per_100"], 1), _fmt(m["impacts"]), _fmt(m["cube_displacement"], 3),
+             _fmt(m["sound_fraction"], 3)] for a, m in explore.items()]
+    header = ["agent", "seeds", "episodes", "extrinsic return", "successes per 100 episodes", "impacts",
+              "displacement (m)", "sound"]
+    lines += markdown_table(header, rows, "no pre-training run has finished yet")
     lines += ["", "## The paper's claims at this scale", "",
               "Each claim, the difference it rests on (mean ± half-width of the 95% Welch interval), and "
-              "the verdict. *Not shown* means the seeds do not separate the two sides.", "",
-              "| claim | numbers | verdict |", "|---|---|---|"]
-    checked = claims(variants, explore)
-    lines += [f"| {c} | {n} | {v} |" for c, n, v in checked] or ["| (no claim has both its sides finished yet) | | |"]
+              "the verdict. *Not shown* means the seeds do not separate the two sides.", ""]
+    lines += markdown_table(["claim", "numbers", "verdict"], [list(c) for c in claims(variants, explore)],
+                    "no claim has both its sides finished yet", numeric_from=3)
     lines += ["", "## Figures", ""]
     lines += [f"![{f}]({figures_rel}/{f})" for f in figures]
     return "\n".join(lines) + "\n"
@@ -432,28 +437,20 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
 
 
 @hydra.main(config_path="configs", config_name="report", version_base="1.3")
+@exit_on_config_error
 def _main(cfg: DictConfig) -> None:
     command = f"python -m iscm_torchrl.report preset={cfg.preset.name}"
     if not isinstance(cfg.bins, int) or cfg.bins < 1:
-        print(f"error: bins must be a whole number of at least 1, got {cfg.bins!r}", file=sys.stderr)
-        raise SystemExit(2)
+        raise ConfigError(f"bins must be a whole number of at least 1, got {cfg.bins!r}")
     try:
         path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, cfg.bins, command)
     except FileNotFoundError as e:
-        print(f"error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
+        raise ConfigError(str(e)) from None
     print(f"wrote {path} and the figures in {cfg.figures_dir}")
 
 
 def main() -> None:
-    from iscm_torchrl.config_check import ConfigError, check_argv
-
-    try:
-        check_argv(sys.argv[1:], Path(__file__).with_name("configs"))
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
-    _main()
+    run_checked(_main)
 
 
 if __name__ == "__main__":

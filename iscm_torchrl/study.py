@@ -21,7 +21,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from iscm_torchrl.config_check import ConfigError, check_argv
+from iscm_torchrl.config_check import ConfigError, exit_on_config_error, run_checked
 
 # Variant name -> (agent, trainer stage): the paper's labels.
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -73,12 +73,9 @@ def check_study(cfg: DictConfig) -> None:
 
 
 @hydra.main(config_path="configs", config_name="study", version_base="1.3")
+@exit_on_config_error
 def _main(cfg: DictConfig) -> None:
-    try:
-        check_study(cfg)
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
+    check_study(cfg)
     states = {(a, s): run_state(run_dir(cfg.root, cfg.preset.name, a, s), a)
               for s in range(int(cfg.seeds)) for a in cfg.agents}
     for (agent, seed), state in states.items():
@@ -92,12 +89,7 @@ def _main(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    try:  # unknown presets and tasks, in one line, before hydra composes anything
-        check_argv(sys.argv[1:], Path(__file__).with_name("configs"))
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
-    _main()
+    run_checked(_main)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from iscm_torchrl import checkpoint
-from iscm_torchrl.config_check import ConfigError, check_argv, check_config
+from iscm_torchrl.config_check import CONFIG_DIR, ConfigError, check_config, exit_on_config_error, run_checked
 
 STAGE_NAMES = ("pretrain", "finetune_full", "finetune_pr", "finetune_scratch")
 # What the replay buffer keeps of each transition: what the update reads, and the episode signals.
@@ -282,10 +282,6 @@ class _EnvFactory:
         return build_env(self.cfg, self.task, self.sound, self.seed)
 
 
-def _config_dir() -> Path:
-    return Path(__file__).with_name("configs")
-
-
 # -- entry point -----------------------------------------------------------------------------------
 def stages_for(cfg: DictConfig) -> list[str]:
     """The stages a config runs, in order."""
@@ -370,7 +366,7 @@ def load_acting_policy(snapshot: Path, preset: DictConfig, env):
 
 def task_config(name: str) -> DictConfig:
     """The task group's config ``configs/task/<name>.yaml`` (``env_id``, ``control_mode``...)."""
-    return OmegaConf.load(_config_dir() / "task" / f"{name}.yaml")
+    return OmegaConf.load(CONFIG_DIR / "task" / f"{name}.yaml")
 
 
 def _check_rendering() -> None:
@@ -387,22 +383,12 @@ def _check_rendering() -> None:
 def main() -> None:
     import hydra
 
-    try:
-        check_argv(sys.argv[1:], _config_dir())
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
-
     @hydra.main(config_path="configs", config_name="config", version_base="1.3")
+    @exit_on_config_error
     def _main(cfg: DictConfig) -> None:
-        try:
-            summary = run(cfg)
-        except ConfigError as e:
-            print(f"error: {e}", file=sys.stderr)
-            raise SystemExit(2) from None
-        print(json.dumps(summary, indent=2))
+        print(json.dumps(run(cfg), indent=2))
 
-    _main()
+    run_checked(_main)
 
 
 if __name__ == "__main__":
