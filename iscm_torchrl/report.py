@@ -217,7 +217,7 @@ def verdict(diff: float, half: float, expect: str) -> str:
     if np.isnan(half):
         if expect == "zero":
             return "fewer than 2 seeds a side: no interval"
-        direction = "in the claimed direction" if diff > 0 else "against the claim"
+        direction = "in the claimed direction" if diff > 0 else "zero" if diff == 0 else "against the claim"
         return f"fewer than 2 seeds a side: no interval; the difference is {direction}"
     lo, hi = diff - half, diff + half
     if expect == "zero":

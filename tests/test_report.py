@@ -40,6 +40,7 @@ def test_welch_difference_and_verdicts():
     assert verdict(0.1, 0.5, "zero").startswith("consistent")
     assert verdict(diff, half, "zero").startswith("does not hold")
     assert "no interval" in verdict(*compare([1.0], [0.0]), "positive")
+    assert verdict(*compare([-1.0], [-1.0]), "positive").endswith("the difference is zero")
     # A statistic a run did not log (NaN) is left out, not taken for a missing seed.
     diff, half = compare([1.0, 1.1, float("nan")], [0.0, 0.1])
     assert diff == pytest.approx(1.0) and not math.isnan(half)
