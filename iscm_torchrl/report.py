@@ -370,8 +370,12 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
         lines.append(f"- Scale: {preset.get('pretrain_frames')} pre-training and {preset.get('finetune_frames')} "
                      f"fine-tuning frames a run, `{preset.get('encoder')}` encoder, batch {preset.get('batch_size')} "
                      "(the paper: 200K and 30K frames, 4 seeds, the 39,200-feature encoder).")
-    lines += ["", "Seeds finished per variant: " + ", ".join(
-        f"{v} {len(study.finished(*VARIANTS[v]))}" for v in VARIANTS) + ".", ""]
+    finished = sum(len(study.finished(*VARIANTS[v])) for v in VARIANTS)
+    expected = len(VARIANTS) * study.seeds()
+    status = ("complete" if finished == expected else
+              "in progress: the numbers below will change as runs finish (the study command resumes it)")
+    lines += ["", f"Study {status}. Variant runs finished: {finished} of {expected} (" + ", ".join(
+        f"{v} {len(study.finished(*VARIANTS[v]))}" for v in VARIANTS) + ").", ""]
     lines += ["## Fine-tuning (task `push_out_ceramic`, sound off, encoder frozen)", "",
               "Mean ± 95% confidence interval over seeds (no interval with one seed). *Final*: the last "
               "evaluation (deterministic policy); *AUC*: the area under the return curve divided by the "
