@@ -1,13 +1,16 @@
 """Updates per second of ICM+DDPG and ISCM+DDPG: our TorchRL composition against plain PyTorch.
 
-Usage: ``python benchmarks/update.py [--batch 256] [--updates 6] [--encoder lite]``
+Usage: ``python benchmarks/update.py [--batch 256] [--updates 6] [--encoder lite] [--device cpu]
+[--compile]`` (on a GPU: ``--encoder paper --batch 1024 --device cuda --compile``).
 
 Both sides use the same ``nn.Module`` networks (:mod:`iscm_torchrl.networks`, the curiosity
 models) and the same losses; the plain side (below, no TorchRL and no TensorDict) writes the
 update by hand: augment, encode once with gradient, curiosity losses and reward, TD(0) target
 from the online encoder's next features and the target critic, critic and actor losses (critic
 parameters detached in the actor loss), one RAdam step on the sum, soft update. Prints a table;
-the target is a ratio of at least 0.9 (TorchRL's composition costing under 10%).
+the target is a ratio of at least 0.9 (TorchRL's composition costing under 10%). ``--compile``
+adds rows where both sides' networks are wrapped by ``torch.compile`` (the update's Python stays
+eager on both sides, so the ratio still compares the compositions).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from _report import print_table
 A = 4
 
 
-def make_batch(b: int, seed: int = 0) -> TensorDict:
+def make_batch(b: int, seed: int = 0, device: str = "cpu") -> TensorDict:
     g = torch.Generator().manual_seed(seed)
     px = lambda: torch.randint(0, 256, (b, 9, 84, 84), generator=g, dtype=torch.uint8)  # noqa: E731
     return TensorDict({"pixels": px(), "action": torch.rand(b, A, generator=g) * 2 - 1,
@@ -36,7 +39,7 @@ def make_batch(b: int, seed: int = 0) -> TensorDict:
                        ("next", "pixels"): px(), ("next", "reward"): torch.randn(b, 1, generator=g),
                        ("next", "done"): torch.zeros(b, 1, dtype=torch.bool),
                        ("next", "terminated"): torch.zeros(b, 1, dtype=torch.bool),
-                       "steps_to_next_obs": torch.full((b, 1), 2)}, batch_size=[b])
+                       "steps_to_next_obs": torch.full((b, 1), 2)}, batch_size=[b]).to(device)
 
 
 class PlainUpdate:
@@ -47,7 +50,7 @@ class PlainUpdate:
         self.critic_target = copy.deepcopy(critic).requires_grad_(False)
         self.gamma, self.tau = gamma, tau
         self.shift = RandomShift(4)
-        self.gen = torch.Generator().manual_seed(0)
+        self.gen = torch.Generator(device=next(encoder.parameters()).device).manual_seed(0)
         params = [*encoder.parameters(), *actor.parameters(), *critic.parameters(), *curiosity.parameters()]
         self.opt = torch.optim.RAdam([p for p in params if p.requires_grad], lr=lr)
 
@@ -90,11 +93,24 @@ class PlainUpdate:
 
 
 def _rate(update, batch, n: int) -> float:
-    update(batch)  # warm-up
+    update(batch)  # warm-up (and compilation)
+    _sync(batch.device)
     t = time.perf_counter()
     for _ in range(n):
         update(batch)
+    _sync(batch.device)
     return n / (time.perf_counter() - t)
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+
+
+def _compiled(module: torch.nn.Module) -> torch.nn.Module:
+    """``module`` with its forward compiled in place (parameters and state dict unchanged)."""
+    module.compile()
+    return module
 
 
 def main() -> None:
@@ -103,24 +119,34 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=6)
     parser.add_argument("--encoder", default="lite", choices=["lite", "paper"])
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--compile", action="store_true", help="add rows with torch.compile'd networks")
     args = parser.parse_args()
-    batch = make_batch(args.batch)
+    batch = make_batch(args.batch, device=args.device)
     rows = []
-    for name in ("ICM+DDPG", "ISCM+DDPG"):
-        torch.manual_seed(0)
-        modules = make_agent_modules(A, args.encoder)
-        cls = ISCMLoss if name.startswith("ISCM") else ICMLoss
-        curiosity = cls(modules.feature_dim, A)
-        plain_modules = copy.deepcopy((modules, curiosity))
-        ours = CuriosityDDPG(modules, curiosity)
-        m, c = plain_modules
-        plain = PlainUpdate(m.encoder.encoder, m.actor.module, m.value[1].module, c)
-        r_ours, r_plain = [], []
-        for _ in range(args.repeats):  # interleaved, so both see the same machine state
-            r_plain.append(_rate(plain, batch, args.updates))
-            r_ours.append(_rate(ours, batch, args.updates))
-        rows.append((name, max(r_ours), max(r_plain)))
-    print_table(f"encoder {args.encoder}, batch {args.batch}",
+    for compiled in (False, True) if args.compile else (False,):
+        for name in ("ICM+DDPG", "ISCM+DDPG"):
+            torch.manual_seed(0)
+            modules = make_agent_modules(A, args.encoder)
+            cls = ISCMLoss if name.startswith("ISCM") else ICMLoss
+            curiosity = cls(modules.feature_dim, A)
+            for m in (modules.encoder, modules.actor, modules.value, curiosity):
+                m.to(args.device)
+            plain_modules = copy.deepcopy((modules, curiosity))
+            m, c = plain_modules
+            nets = [modules.encoder.encoder, modules.actor.module, modules.value[1].module,
+                    m.encoder.encoder, m.actor.module, m.value[1].module]
+            if compiled:
+                for net in nets:
+                    _compiled(net)
+            ours = CuriosityDDPG(modules, curiosity)
+            plain = PlainUpdate(m.encoder.encoder, m.actor.module, m.value[1].module, c)
+            r_ours, r_plain = [], []
+            for _ in range(args.repeats):  # interleaved, so both see the same machine state
+                r_plain.append(_rate(plain, batch, args.updates))
+                r_ours.append(_rate(ours, batch, args.updates))
+            rows.append((name + (", compiled" if compiled else ""), max(r_ours), max(r_plain)))
+    print_table(f"encoder {args.encoder}, batch {args.batch}, device {args.device}",
                 ["update", "TorchRL (updates/s)", "plain PyTorch (updates/s)", "ratio"],
                 [[name, f"{o:.2f}", f"{p:.2f}", f"{o / p:.2f}"] for name, o, p in rows])
 
