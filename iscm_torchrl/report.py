@@ -112,16 +112,22 @@ class Study:
                 out[seed] = path
         return out
 
-    def seeds(self) -> int:
-        """The study's number of seeds: from the ``seed=`` sweep of the command that made its runs
-        (``provenance.json``), else one more than the largest seed found."""
+    def starts(self) -> list[dict]:
+        """Every recorded start of every run (``provenance.json``: commit, machine, argv)."""
+        out = []
         for runs in self.runs.values():
             for path in runs.values():
                 f = path / "provenance.json"
-                for start in json.loads(f.read_text()) if f.exists() else []:
-                    sweep = [a for a in start.get("argv", []) if a.startswith("seed=")]
-                    if sweep:
-                        return len(sweep[0][5:].split(","))
+                out += json.loads(f.read_text()) if f.exists() else []
+        return out
+
+    def seeds(self) -> int:
+        """The study's number of seeds: from the ``seed=`` sweep of the command that made its runs
+        (``provenance.json``), else one more than the largest seed found."""
+        for start in self.starts():
+            sweep = [a for a in start.get("argv", []) if a.startswith("seed=")]
+            if sweep:
+                return len(sweep[0][5:].split(","))
         return 1 + max(seed for runs in self.runs.values() for seed in runs)
 
     def frames(self, stage: str) -> int:
@@ -133,14 +139,8 @@ class Study:
 
     def provenance(self) -> tuple[set[str], set[str]]:
         """The commits and machines that made the runs."""
-        commits, machines = set(), set()
-        for runs in self.runs.values():
-            for path in runs.values():
-                f = path / "provenance.json"
-                for start in json.loads(f.read_text()) if f.exists() else []:
-                    commits.add(start["commit"])
-                    machines.add(start["machine"])
-        return commits, machines
+        starts = self.starts()
+        return {s["commit"] for s in starts}, {s["machine"] for s in starts}
 
 
 # -- numbers --------------------------------------------------------------------------------------

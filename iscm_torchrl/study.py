@@ -38,8 +38,8 @@ AGENT_STAGES = {"ddpg": ("finetune_scratch",), "icm": ("pretrain", "finetune_ful
                 "iscm_reg": ("pretrain", "finetune_full", "finetune_pr")}
 
 
-def run_dir(root: str | Path, preset: str, agent: str, seed: int) -> Path:
-    """Where the study keeps one trainer run."""
+def run_dir(root: str | Path, preset: str, agent: str, seed: int | str) -> Path:
+    """Where the study keeps one trainer run (``agent``, ``seed`` may be hydra interpolations)."""
     return Path(root) / preset / agent / f"seed{seed}"
 
 
@@ -58,7 +58,7 @@ def train_command(cfg: DictConfig) -> list[str]:
     return [sys.executable, "-m", "iscm_torchrl.train", "-m", f"seed={seeds}", f"agent={','.join(cfg.agents)}",
             f"preset={cfg.preset.name}", f"task={cfg.task.name}", f"finetune_task={cfg.finetune_task}", "resume=true",
             f"progress={str(bool(cfg.progress)).lower()}",
-            f"run_dir='{cfg.root}/{cfg.preset.name}/${{agent.name}}/seed${{seed}}'"]
+            f"run_dir='{run_dir(cfg.root, cfg.preset.name, '${agent.name}', '${seed}')}'"]
 
 
 def check_study(cfg: DictConfig) -> None:
