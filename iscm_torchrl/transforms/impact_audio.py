@@ -36,7 +36,7 @@ from torchrl.envs.transforms.utils import _get_reset
 
 from iscm_torchrl.materials import MATERIALS, get_material
 
-from ._backend import namespace, view
+from ._backend import namespace, real_view, view
 
 __all__ = ["ImpactAudio", "IMPULSE_KEYS"]
 
@@ -116,33 +116,27 @@ class ImpactAudio(Transform):
         self.seed = int(seed)
         self._generator: torch.Generator | None = None
 
-        # The mode bank: K modes of every material (as a cube), then the table's and the robot's.
+        # The mode bank: K modes of every material (as a cube), then the table's and the robot's:
+        # B bodies, M = B * K modes, mode m = b * K + k.
         nyquist_guard = 0.45 * self.sample_rate
-        rows = [m.mode_frequencies(cube_size) for m in MATERIALS]
-        rows += [get_material(table_material).mode_frequencies(table_size),
-                 get_material(robot_material).mode_frequencies(robot_size)]
-        etas = [m.loss_factor for m in MATERIALS] + [get_material(table_material).loss_factor,
-                                                     get_material(robot_material).loss_factor]
-        gains = [m.mode_gains for m in MATERIALS] + [get_material(table_material).mode_gains,
-                                                     get_material(robot_material).mode_gains]
-        freq = torch.tensor(rows, dtype=torch.float64)  # [B, K], Hz
-        decay = math.pi * freq * torch.tensor(etas, dtype=torch.float64)[:, None]  # 1/s
+        bodies = list(MATERIALS) + [get_material(table_material), get_material(robot_material)]
+        sizes = [cube_size] * len(MATERIALS) + [table_size, robot_size]
+        freq = torch.tensor([b.mode_frequencies(size) for b, size in zip(bodies, sizes)], dtype=torch.float64)
+        decay = math.pi * freq * torch.tensor([b.loss_factor for b in bodies], dtype=torch.float64)[:, None]  # 1/s
         # Modes above 0.45 * sample_rate would alias: they are silent.
-        mode_gain = torch.tensor(gains, dtype=torch.float64) * (freq < nyquist_guard)
-        lam = (-decay + 2j * math.pi * freq).flatten()  # [M], 1/s
-        self.register_buffer("_lambda", lam.to(torch.complex64))
-        # Per cube material, the gain of every bank mode for the three channels (own body, table,
-        # robot), [materials, 3, M]: row b of the bank is body b's K modes.
-        bodies, k = freq.shape
-        slot = torch.zeros(len(MATERIALS), 3, bodies, k, dtype=torch.float64)
-        for i in range(len(MATERIALS)):
-            slot[i, 0, i] = mode_gain[i]
-            slot[i, 1, bodies - 2] = mode_gain[bodies - 2]
-            slot[i, 2, bodies - 1] = mode_gain[bodies - 1]
-        self.register_buffer("_body_gains", slot.reshape(len(MATERIALS), 3, -1).to(torch.float32))
-        self.register_buffer("_tail", torch.zeros(0, lam.numel(), dtype=torch.complex64))
-        self._tail_level = 0.0  # max |tail|, to skip silent steps without touching the tail
-        self._bank_cache: _ModalBank | None = None
+        self._mode_gain = torch.tensor([b.mode_gains for b in bodies], dtype=torch.float64) * (freq < nyquist_guard)
+        self.register_buffer("_lambda", (-decay + 2j * math.pi * freq).flatten().to(torch.complex64))  # [M], 1/s
+        # Which bodies an impact on a cube of material i with partner p excites, [materials * 4, B]:
+        # row 4 i + p is the cube's own body, plus the table (p = 1) or the robot (p = 2).
+        n_bodies = len(bodies)
+        excites = torch.zeros(len(MATERIALS), 4, n_bodies)
+        excites[torch.arange(len(MATERIALS)), :, torch.arange(len(MATERIALS))] = 1.0
+        excites[:, _PARTNER_TABLE, n_bodies - 2] = 1.0
+        excites[:, _PARTNER_ROBOT, n_bodies - 1] = 1.0
+        self.register_buffer("_excites", excites.reshape(-1, n_bodies))
+        self.register_buffer("_tail", torch.zeros(0, self._lambda.numel(), dtype=torch.complex64))
+        self._tail_level = 0.0  # largest |Re| or |Im| of the tail, to skip silent steps without touching it
+        self._map_cache: _StepMap | None = None
         # 1-4 kHz band-pass FIR for the scrape noise: windowed-sinc difference of two low-passes.
         taps = 33
         t = torch.arange(taps, dtype=torch.float64) - (taps - 1) / 2
@@ -160,19 +154,18 @@ class ImpactAudio(Transform):
         padded = torch.cat([white[-(taps - 1):], white])
         band = torch.nn.functional.conv1d(padded.view(1, 1, -1), fir.flip(0).view(1, 1, -1)).flatten()
         self.register_buffer("_scrape_loop", (band / band.square().mean().sqrt()).to(torch.float32))
-        self.register_buffer("_sample_index", torch.arange(self.samples_per_step))
 
     # -- state -------------------------------------------------------------------------------
-    def _bank(self, substeps: int, device: torch.device) -> "_ModalBank":
-        """The step's linear maps for ``substeps`` windows, cached (built in float64)."""
-        bank = self._bank_cache
-        if bank is not None and bank.substeps == substeps and bank.linear.device == device:
-            return bank
+    def _step_map(self, substeps: int, device: torch.device) -> "_StepMap":
+        """The step's linear map for ``substeps`` windows, cached (built in float64)."""
+        step_map = self._map_cache
+        if step_map is not None and step_map.substeps == substeps and step_map.weight.device == device:
+            return step_map
         if self.samples_per_step % substeps:
             raise ValueError(f"{self.samples_per_step} samples per step do not split into {substeps} substeps")
-        self._bank_cache = _ModalBank(self._lambda.to(torch.complex128), substeps,
-                                      self.samples_per_step // substeps, self.sample_rate, device)
-        return self._bank_cache
+        self._map_cache = _StepMap(self._lambda.to(torch.complex128), self._mode_gain, substeps,
+                                   self.samples_per_step // substeps, self.sample_rate, device)
+        return self._map_cache
 
     def _noise(self, shape: tuple[int, ...], device: torch.device) -> torch.Tensor:
         return torch.randn(shape, generator=self._rng(device), device=device)
@@ -182,6 +175,10 @@ class ImpactAudio(Transform):
             self._generator = torch.Generator(device=device).manual_seed(self.seed)
         return self._generator
 
+    def _level(self) -> float:
+        """The tail's largest |Re| or |Im| (0 for no envs)."""
+        return float(torch.view_as_real(self._tail).abs().amax()) if self._tail.numel() else 0.0
+
     def _ensure_tail(self, batch: int, device: torch.device) -> None:
         if self._tail.shape[0] != batch or self._tail.device != device:
             self._tail = torch.zeros(batch, self._lambda.numel(), dtype=torch.complex64, device=device)
@@ -189,12 +186,13 @@ class ImpactAudio(Transform):
 
     # -- synthesis -----------------------------------------------------------------------------
     @staticmethod
-    def _check(xp, **inputs) -> None:
-        for name, x in inputs.items():
-            if not (float(x.min()) >= 0 and float(x.max()) < math.inf):  # NaN fails both
-                what = "NaN or infinite" if not bool(xp.isfinite(x).all()) else "negative"
-                raise ValueError(f"ImpactAudio: {name.replace('_', ' ')} holds {what} values; "
-                                 "it must be finite and >= 0")
+    def _check(xp, name: str, x) -> float:
+        """``x``'s largest value; ValueError unless every value is finite and >= 0."""
+        low, high = float(x.min()), float(x.max())
+        if not (low >= 0 and high < math.inf):  # NaN fails both
+            what = "NaN or infinite" if not bool(xp.isfinite(x).all()) else "negative"
+            raise ValueError(f"ImpactAudio: {name} holds {what} values; it must be finite and >= 0")
+        return high
 
     def synthesize(self, impulse: torch.Tensor, partner: torch.Tensor, scrape: torch.Tensor,
                    material: torch.Tensor, distance: torch.Tensor) -> torch.Tensor:
@@ -206,14 +204,17 @@ class ImpactAudio(Transform):
         batch, (c, s) = impulse.shape[:-2], impulse.shape[-2:]
         if batch.numel() == 0:
             return torch.zeros(*batch, self.samples_per_step, device=impulse.device)
-        impulse, partner, scrape = (x.reshape(-1, c, s) for x in (impulse, partner, scrape))
-        material, distance = material.reshape(-1, c), distance.reshape(-1, c)
+        if len(batch) != 1:
+            impulse, partner, scrape = (x.reshape(-1, c, s) for x in (impulse, partner, scrape))
+            material, distance = material.reshape(-1, c), distance.reshape(-1, c)
         return self._synthesize(impulse, partner, scrape, material, distance).reshape(*batch, -1)
 
     def _synthesize(self, impulse, partner, scrape, material, distance) -> torch.Tensor:
         xp = namespace(impulse)
         impulse_a, scrape_a, distance_a = (view(x.float(), xp) for x in (impulse, scrape, distance))
-        self._check(xp, impact_impulse=impulse_a, scrape=scrape_a, mic_distance=distance_a)
+        loudest = self._check(xp, "impact impulse", impulse_a)
+        scrape_max = self._check(xp, "scrape", scrape_a)
+        self._check(xp, "mic distance", distance_a)
         part, mat = view(partner, xp), view(material.long(), xp)
         if int(part.min()) < 0 or int(part.max()) > 3:
             raise ValueError("ImpactAudio: impact partner ids must be 0 (none), 1 (table), 2 (robot) or 3 (cube)")
@@ -222,37 +223,35 @@ class ImpactAudio(Transform):
                              "rows of iscm_torchrl.materials.MATERIALS")
         n, _, s = impulse.shape
         device = impulse.device
-        bank = self._bank(s, device)
+        step_map = self._step_map(s, device)
         self._ensure_tail(n, device)
-        ringing = bool(impulse_a.any()) or self._tail_level >= _SILENT_TAIL
-        scraping = self.scrape_gain > 0 and bool(scrape_a.any())
-        if self.noise_std > 0:
-            audio = self._noise((n, self.samples_per_step), device).mul_(self.noise_std)
-        else:
-            audio = torch.zeros(n, self.samples_per_step, device=device)
-        if not (ringing or scraping):  # the common step: the floor only
-            self._tail_level = 0.0
-            self._tail.zero_()
-            return audio
+        ringing = loudest > 0 or self._tail_level >= _SILENT_TAIL
+        scraping = self.scrape_gain > 0 and scrape_max > 0
+        audio = self._noise((n, self.samples_per_step), device) if self.noise_std > 0 else \
+            torch.zeros(n, self.samples_per_step, device=device)
         out = view(audio, xp)
-        inv_r = 1.0 / distance_a.clip(self.min_distance, None)[..., None]  # [N, C, 1], 1/m
-        tail = view(self._tail, xp)
-        if ringing:
-            # Excitation of every mode in every window, E [N, M, S]: the cube's own modes, the
-            # table's when it hit the table, the robot's when it hit the robot.
-            amp = self.gain * impulse_a * inv_r  # [N, C, S]
-            channels = xp.stack([amp, amp * (part == _PARTNER_TABLE), amp * (part == _PARTNER_ROBOT)], 2)
-            gains = view(self._body_gains, xp)[mat]  # [N, C, 3, M]
-            excitation = gains.reshape(n, -1, gains.shape[-1]).swapaxes(1, 2) @ channels.reshape(n, -1, s)
-            ring, tail[...] = bank.apply(excitation, tail, xp)
-            self._tail_level = float(abs(tail).max())
-            out += ring
-        else:
+        if self.noise_std > 0:
+            out *= self.noise_std
+        if not ringing and self._tail_level:
+            self._tail.zero_()
             self._tail_level = 0.0
-            tail[...] = 0
+        if not (ringing or scraping):  # the common step: the floor only
+            return audio
+        distance_a = distance_a.clip(self.min_distance, None)[..., None]  # [N, C, 1], m
+        if ringing:
+            # Excitation of every body in every window, [N, S, B]: each cube's impulse at 1/r on
+            # its own body and its partner's (table, robot).
+            amp = impulse_a * (self.gain / distance_a)  # [N, C, S]
+            bodies = view(self._excites, xp)[mat[..., None] * 4 + part]  # [N, C, S, B]
+            excitation = (bodies * amp[..., None]).sum(1).reshape(n, -1)
+            tail = real_view(self._tail, xp)  # [N, 2M]
+            ring = xp.concatenate([excitation, tail], -1) @ view(step_map.weight, xp)  # [N, T + 2M]
+            out += ring[:, :self.samples_per_step]
+            tail[...] = ring[:, self.samples_per_step:]
+            self._tail_level = float(abs(tail).max())
         if scraping:
             # Independent noise per cube adds in power: one stream at the root-sum-square level.
-            level = ((self.scrape_gain * scrape_a * inv_r) ** 2).sum(1) ** 0.5  # [N, S]
+            level = (((scrape_a / distance_a) ** 2).sum(1) ** 0.5) * self.scrape_gain  # [N, S]
             # Creeping contacts 20 dB under the floor are inaudible: skip their noise.
             if float(level.max()) >= _INAUDIBLE * self.noise_std:
                 out += self._scrape_noise(level, xp)
@@ -263,11 +262,11 @@ class ImpactAudio(Transform):
         within a window. Each env reads the precomputed 1-4 kHz noise loop from its own random
         offset."""
         n, s = level.shape
-        device = self._scrape_loop.device
-        start = torch.randint(self._scrape_loop.numel() - self.samples_per_step, (n, 1),
-                              generator=self._rng(device), device=device)
-        index = view(start, xp) + view(self._sample_index, xp)
-        band = view(self._scrape_loop, xp)[index].reshape(n, s, -1)  # [N, S, W]
+        loop = self._scrape_loop
+        start = torch.randint(loop.numel() - self.samples_per_step, (n,), generator=self._rng(loop.device),
+                              device=loop.device)
+        windows = view(loop.unfold(0, self.samples_per_step, 1), xp)  # [offsets, T], a strided view
+        band = windows[view(start, xp)].reshape(n, s, -1)  # [N, S, W]
         return (band * level[..., None]).reshape(n, self.samples_per_step)
 
     def silence(self, batch: int, device: torch.device) -> torch.Tensor:
@@ -291,7 +290,7 @@ class ImpactAudio(Transform):
         self._ensure_tail(n, device)
         reset = reset_mask(self, tensordict, batch, device).reshape(n)
         self._tail = self._tail.masked_fill(reset[:, None], 0)
-        self._tail_level = float(self._tail.abs().amax()) if n else 0.0
+        self._tail_level = self._level()
         tensordict_reset.set(self.out_keys[0], self.silence(n, device).reshape(*batch, -1))
         return tensordict_reset
 
@@ -303,7 +302,7 @@ class ImpactAudio(Transform):
             self._tail = torch.zeros_like(tail, device=self._tail.device)
         super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
                                       error_msgs)
-        self._tail_level = float(self._tail.abs().amax()) if self._tail.numel() else 0.0
+        self._tail_level = self._level()
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
         ref = observation_spec[self.in_keys[0]]
@@ -322,38 +321,44 @@ class ImpactAudio(Transform):
         return tensordict
 
 
-class _ModalBank:
-    """The linear maps of one step of ``substeps`` windows of ``window`` samples, for modes ``lam``.
+class _StepMap:
+    """One step of ``substeps`` windows of ``window`` samples as one real matrix, for modes ``lam``.
 
-    With ``z = exp(lam * window / sr)``, the complex amplitude at window ``s``'s start is
-    ``A_s = sum_{j<=s} E_j z^(s-j) + tail z^s`` and the waveform ``Im(A_s exp(lam t))``; both are
-    linear in ``E`` and ``tail``, so they are precomputed as one real matrix:
-    audio = [E, Re tail, Im tail] @ [excite; carry]; the next tail is
-    sum_j E_j z^(S-j) + tail z^S.
+    With ``z = exp(lam * window / sr)`` and ``E_j`` the excitation of window ``j``, the complex
+    amplitude of mode ``m`` at window ``s``'s start is ``A_s = sum_{j<=s} E_j z^(s-j) + tail z^s``,
+    the waveform ``Im(A_s exp(lam t))`` and the next tail ``sum_j E_j z^(S-j) + tail z^S``. All are
+    linear in the excitation and the tail, so ``[excitation, tail] @ weight = [audio, next tail]``:
+    excitation [N, S * B] (window-major, per body: a body's modes share its excitation, weighted by
+    ``mode_gain`` [B, K]), tail [N, 2M] (Re, Im interleaved: the complex tail's real view),
+    audio [N, S * W].
     """
 
-    def __init__(self, lam: torch.Tensor, substeps: int, window: int, sample_rate: int, device):
+    def __init__(self, lam: torch.Tensor, mode_gain: torch.Tensor, substeps: int, window: int,
+                 sample_rate: int, device):
         self.substeps = substeps
+        bodies, k = mode_gain.shape
+        m = lam.numel()
         s = torch.arange(substeps)
         t = torch.arange(window, dtype=torch.float64) / sample_rate
         basis = torch.exp(lam[:, None] * t)  # [M, W]
         z = torch.exp(lam * window / sample_rate)  # [M]
         lag = s[:, None] - s[None, :]  # [S(s), S(j)]
-        tri = torch.where(lag >= 0, z[:, None, None] ** lag.clamp_min(0), 0)  # [M, S, S]
-        # excite[(m, j), (s, w)] = Im(z^(s-j) exp(lam w)), j <= s.
-        m = lam.numel()
-        excite = torch.einsum("msj,mw->mjsw", tri, basis).imag.reshape(m * substeps, -1)
-        powers = z[:, None] ** s  # [M, S]
-        carry = torch.einsum("ms,mw->msw", powers, basis).reshape(m, -1)  # tail z^s exp(lam w)
-        # Im(t * c) = Re(t) Im(c) + Im(t) Re(c)
-        self.linear = torch.cat([excite, carry.imag, carry.real]).to(device=device, dtype=torch.float32)
-        self.next_from_excitation = (z[:, None] ** (substeps - s)).to(device=device, dtype=torch.complex64)  # [M, S]
-        self.next_from_tail = (z ** substeps).to(device=device, dtype=torch.complex64)  # [M]
-
-    def apply(self, excitation, tail, xp):
-        """Audio [N, S * W] and the next tail [N, M] from excitation [N, M, S] and tail [N, M],
-        as arrays of ``xp`` (numpy or torch)."""
-        n = excitation.shape[0]
-        audio = xp.concatenate([excitation.reshape(n, -1), tail.real, tail.imag], -1) @ view(self.linear, xp)
-        next_tail = (excitation * view(self.next_from_excitation, xp)).sum(-1) + tail * view(self.next_from_tail, xp)
-        return audio, next_tail
+        tri = torch.where(lag >= 0, z[:, None, None] ** lag.clamp_min(0), 0)  # [M, S(s), S(j)]
+        gain = mode_gain.reshape(m).to(lam.dtype)
+        # Audio from the excitation: [(j, b), (s, w)] = sum_k gain Im(z^(s-j) exp(lam w)), j <= s.
+        ring = torch.einsum("m,msj,mw->jmsw", gain, tri, basis).imag.reshape(substeps, bodies, k, -1).sum(2)
+        # Next tail from the excitation: [(j, b), m] = gain z^(S-j) where mode m is body b's.
+        own = torch.zeros(bodies, m, dtype=lam.dtype)
+        own[torch.arange(m) // k, torch.arange(m)] = gain
+        carry_e = own[None] * (z[None, :] ** (substeps - s)[:, None])[:, None]  # [S(j), B, M]
+        # From the tail: Im(tail c) = Re(tail) Im(c) + Im(tail) Re(c) with c = z^s exp(lam w), and
+        # the next tail is tail z^S.
+        c = torch.einsum("ms,mw->msw", z[:, None] ** s, basis).reshape(m, -1)
+        q = z ** substeps
+        carry_t = torch.zeros(m, 2, m, 2, dtype=torch.float64)
+        idx = torch.arange(m)
+        carry_t[idx, 0, idx, 0], carry_t[idx, 0, idx, 1] = q.real, q.imag
+        carry_t[idx, 1, idx, 0], carry_t[idx, 1, idx, 1] = -q.imag, q.real
+        top = torch.cat([ring.reshape(substeps * bodies, -1), torch.view_as_real(carry_e).reshape(substeps * bodies, -1)], 1)
+        bottom = torch.cat([torch.stack([c.imag, c.real], 1).reshape(2 * m, -1), carry_t.reshape(2 * m, 2 * m)], 1)
+        self.weight = torch.cat([top, bottom]).to(device=device, dtype=torch.float32)  # [S B + 2M, S W + 2M]

@@ -62,8 +62,8 @@ class Spectrogram(AudioFeature):
         angle = 2 * math.pi * torch.outer(torch.arange(self.n_fft, dtype=torch.float64),
                                           torch.arange(bins, dtype=torch.float64)) / self.n_fft
         basis = torch.cat([torch.cos(angle), -torch.sin(angle)], dim=1) * window[:, None]
-        self.register_buffer("_dft", basis.to(torch.float32))
-        self._index_cache: tuple[int, torch.Tensor, torch.Tensor] | None = None
+        self.register_buffer("_dft_t", basis.T.contiguous().to(torch.float32))  # [2 * bins, n_fft]
+        self._frames_cache: tuple | None = None
         # Expected |X|^2 of white noise of variance s^2 in one bin: s^2 * sum(w^2).
         floor_power = dbfs_to_amplitude(noise_floor_dbfs) ** 2 * float(window.square().sum())
         self.low_db = 10.0 * math.log10(floor_power) + margin_db
@@ -73,32 +73,38 @@ class Spectrogram(AudioFeature):
         edge[0] += _REAL_BIN_MARGIN_DB
         if self.n_fft % 2 == 0:
             edge[-1] += _REAL_BIN_MARGIN_DB
-        self.register_buffer("_offset", 2.0 * edge / self.dynamic_range_db + 1.0)
+        self.register_buffer("_offset", (2.0 * edge / self.dynamic_range_db + 1.0)[:, None])  # [bins, 1]
 
-    def _frames(self, samples: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """Sample index [n_frames, n_fft] of each frame's samples, and 1/0 where they are padding."""
-        if self._index_cache is None or self._index_cache[0] != samples:
+    def _frames(self, batch: int, samples: int, device: torch.device, xp):
+        """A zero-padded buffer [batch, pad + samples + pad] (``xp``) and its frames, a strided view of
+        it [batch, n_fft, n_frames]: frame t is centred on sample t * hop (as torch.stft's
+        center=True). Cached: each call writes the audio into the buffer's middle."""
+        key = (batch, samples, device, xp)
+        if self._frames_cache is None or self._frames_cache[0] != key:
             frames = 1 + samples // self.hop
             if frames < self.n_frames:
                 raise ValueError(f"Spectrogram: {samples} samples give {frames} frames with hop {self.hop}; "
                                  f"{self.n_frames} frames asked for")
-            # Frame t is centred on sample t * hop (as torch.stft's center=True), zero padded.
-            index = torch.arange(self.n_frames)[:, None] * self.hop + torch.arange(self.n_fft) - self.n_fft // 2
-            inside = ((index >= 0) & (index < samples)).float()
-            self._index_cache = (samples, index.clamp(0, samples - 1), inside)
-        return self._index_cache[1:]
+            pad = self.n_fft // 2
+            buffer = torch.zeros(batch, pad + samples + pad, device=device)
+            view_ = buffer.as_strided((batch, self.n_fft, self.n_frames), (buffer.shape[1], 1, self.hop))
+            self._frames_cache = (key, view(buffer, xp), view(view_, xp))
+        return self._frames_cache[1:]
 
     def _apply_transform(self, audio: torch.Tensor) -> torch.Tensor:
         audio = audio.float()
         xp = namespace(audio)
-        index, inside = (view(t.to(audio.device), xp) for t in self._frames(audio.shape[-1]))
-        x = view(audio, xp).reshape(-1, audio.shape[-1])
-        re_im = (x[:, index] * inside) @ view(self._dft, xp)  # [B, T, 2 * F]
-        bins = re_im.shape[-1] // 2
-        power = (re_im * re_im).reshape(*re_im.shape[:-1], 2, bins).sum(-2) + 1e-20  # [B, T, F]
+        samples = audio.shape[-1]
+        x = view(audio, xp).reshape(-1, samples)
+        buffer, frames = self._frames(x.shape[0], samples, audio.device, xp)
+        pad = self.n_fft // 2
+        buffer[:, pad:pad + samples] = x
+        re_im = view(self._dft_t, xp) @ frames  # [B, 2F, T]: Re rows then Im rows
+        bins = re_im.shape[-2] // 2
+        re_im = re_im * re_im
+        power = re_im[:, :bins] + re_im[:, bins:] + 1e-20  # [B, F, T]
         # 10 log10(p) mapped from [edge, edge + range] to [-1, 1].
-        spec = xp.log10(power) * (20.0 / self.dynamic_range_db) - view(self._offset, xp)
-        spec = spec.clip(-1.0, 1.0).swapaxes(-1, -2)
+        spec = (xp.log10(power) * (20.0 / self.dynamic_range_db) - view(self._offset, xp)).clip(-1.0, 1.0)
         return to_tensor(spec).reshape(*audio.shape[:-1], 1, bins, self.n_frames)
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
