@@ -31,12 +31,6 @@ def view(x: torch.Tensor, xp: ModuleType):
     return x.numpy() if xp is np else x
 
 
-def real_view(z: torch.Tensor, xp: ModuleType):
-    """A complex tensor [N, M] as a real ``xp`` array [N, 2M] of interleaved (Re, Im), sharing its memory."""
-    return z.numpy().view(np.float32 if z.dtype == torch.complex64 else np.float64) if xp is np \
-        else torch.view_as_real(z).reshape(*z.shape[:-1], -1)
-
-
 def to_tensor(a) -> torch.Tensor:
     """A backend array as a torch tensor (zero-copy from numpy)."""
     return torch.from_numpy(np.ascontiguousarray(a)) if isinstance(a, np.ndarray) else a

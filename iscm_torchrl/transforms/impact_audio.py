@@ -36,7 +36,7 @@ from torchrl.envs.transforms.utils import _get_reset
 
 from iscm_torchrl.materials import MATERIALS, get_material
 
-from ._backend import namespace, real_view, view
+from ._backend import namespace, view
 
 __all__ = ["ImpactAudio", "IMPULSE_KEYS"]
 
@@ -134,9 +134,10 @@ class ImpactAudio(Transform):
         excites[:, _PARTNER_TABLE, n_bodies - 2] = 1.0
         excites[:, _PARTNER_ROBOT, n_bodies - 1] = 1.0
         self.register_buffer("_excites", excites.reshape(-1, n_bodies))
-        self.register_buffer("_tail", torch.zeros(0, self._lambda.numel(), dtype=torch.complex64))
+        # The ring-out: each mode's complex amplitude as (Re, Im), [N, 2M] float32.
+        self.register_buffer("_tail", torch.zeros(0, 2 * self._lambda.numel()))
         self._tail_level = 0.0  # largest |Re| or |Im| of the tail, to skip silent steps without touching it
-        self._map_cache: _StepMap | None = None
+        self._map_cache: tuple | None = None
         # 1-4 kHz band-pass FIR for the scrape noise: windowed-sinc difference of two low-passes.
         taps = 33
         t = torch.arange(taps, dtype=torch.float64) - (taps - 1) / 2
@@ -156,16 +157,19 @@ class ImpactAudio(Transform):
         self.register_buffer("_scrape_loop", (band / band.square().mean().sqrt()).to(torch.float32))
 
     # -- state -------------------------------------------------------------------------------
-    def _step_map(self, substeps: int, device: torch.device) -> "_StepMap":
-        """The step's linear map for ``substeps`` windows, cached (built in float64)."""
-        step_map = self._map_cache
-        if step_map is not None and step_map.substeps == substeps and step_map.weight.device == device:
-            return step_map
-        if self.samples_per_step % substeps:
-            raise ValueError(f"{self.samples_per_step} samples per step do not split into {substeps} substeps")
-        self._map_cache = _StepMap(self._lambda.to(torch.complex128), self._mode_gain, substeps,
-                                   self.samples_per_step // substeps, self.sample_rate, device)
-        return self._map_cache
+    def _step_arrays(self, substeps: int, device: torch.device, xp) -> tuple:
+        """The step's linear map (:func:`step_matrix`, built in float64) for ``substeps`` windows,
+        the body table and the scrape noise loop's T-sample windows [offsets, T] (a strided view),
+        as ``xp`` arrays on ``device``; cached."""
+        key = (substeps, device, xp)
+        if self._map_cache is None or self._map_cache[0] != key:
+            if self.samples_per_step % substeps:
+                raise ValueError(f"{self.samples_per_step} samples per step do not split into {substeps} substeps")
+            weight = step_matrix(self._lambda.to(torch.complex128), self._mode_gain, substeps,
+                                 self.samples_per_step // substeps, self.sample_rate)
+            windows = self._scrape_loop.to(device).unfold(0, self.samples_per_step, 1)
+            self._map_cache = (key, *(view(t, xp) for t in (weight.to(device), self._excites.to(device), windows)))
+        return self._map_cache[1:]
 
     def _noise(self, shape: tuple[int, ...], device: torch.device) -> torch.Tensor:
         return torch.randn(shape, generator=self._rng(device), device=device)
@@ -177,11 +181,11 @@ class ImpactAudio(Transform):
 
     def _level(self) -> float:
         """The tail's largest |Re| or |Im| (0 for no envs)."""
-        return float(torch.view_as_real(self._tail).abs().amax()) if self._tail.numel() else 0.0
+        return float(self._tail.abs().amax()) if self._tail.numel() else 0.0
 
     def _ensure_tail(self, batch: int, device: torch.device) -> None:
         if self._tail.shape[0] != batch or self._tail.device != device:
-            self._tail = torch.zeros(batch, self._lambda.numel(), dtype=torch.complex64, device=device)
+            self._tail = torch.zeros(batch, 2 * self._lambda.numel(), device=device)
             self._tail_level = 0.0
 
     # -- synthesis -----------------------------------------------------------------------------
@@ -223,15 +227,12 @@ class ImpactAudio(Transform):
                              "rows of iscm_torchrl.materials.MATERIALS")
         n, _, s = impulse.shape
         device = impulse.device
-        step_map = self._step_map(s, device)
+        weight, excites, windows = self._step_arrays(s, device, xp)
         self._ensure_tail(n, device)
         ringing = loudest > 0 or self._tail_level >= _SILENT_TAIL
         scraping = self.scrape_gain > 0 and scrape_max > 0
-        audio = self._noise((n, self.samples_per_step), device) if self.noise_std > 0 else \
-            torch.zeros(n, self.samples_per_step, device=device)
+        audio = self.silence(n, device)
         out = view(audio, xp)
-        if self.noise_std > 0:
-            out *= self.noise_std
         if not ringing and self._tail_level:
             self._tail.zero_()
             self._tail_level = 0.0
@@ -239,13 +240,16 @@ class ImpactAudio(Transform):
             return audio
         distance_a = distance_a.clip(self.min_distance, None)[..., None]  # [N, C, 1], m
         if ringing:
-            # Excitation of every body in every window, [N, S, B]: each cube's impulse at 1/r on
-            # its own body and its partner's (table, robot).
-            amp = impulse_a * (self.gain / distance_a)  # [N, C, S]
-            bodies = view(self._excites, xp)[mat[..., None] * 4 + part]  # [N, C, S, B]
-            excitation = (bodies * amp[..., None]).sum(1).reshape(n, -1)
-            tail = real_view(self._tail, xp)  # [N, 2M]
-            ring = xp.concatenate([excitation, tail], -1) @ view(step_map.weight, xp)  # [N, T + 2M]
+            tail = view(self._tail, xp)
+            if loudest > 0:
+                # Excitation of every body in every window, [N, S, B]: each cube's impulse at 1/r
+                # on its own body and its partner's (table, robot).
+                amp = impulse_a * (self.gain / distance_a)  # [N, C, S]
+                bodies = excites[mat[..., None] * 4 + part]  # [N, C, S, B]
+                excitation = (bodies * amp[..., None]).sum(1).reshape(n, -1)
+                ring = xp.concatenate([excitation, tail], -1) @ weight  # [N, T + 2M]
+            else:  # a ring-out only: the tail's rows of the map
+                ring = tail @ weight[-tail.shape[1]:]
             out += ring[:, :self.samples_per_step]
             tail[...] = ring[:, self.samples_per_step:]
             self._tail_level = float(abs(tail).max())
@@ -254,25 +258,27 @@ class ImpactAudio(Transform):
             level = (((scrape_a / distance_a) ** 2).sum(1) ** 0.5) * self.scrape_gain  # [N, S]
             # Creeping contacts 20 dB under the floor are inaudible: skip their noise.
             if float(level.max()) >= _INAUDIBLE * self.noise_std:
-                out += self._scrape_noise(level, xp)
+                out += self._scrape_noise(level, windows, xp)
         return audio
 
-    def _scrape_noise(self, level, xp):
+    def _scrape_noise(self, level, windows, xp):
         """Band-limited noise [N, T] with amplitude ``level`` [N, S] (an ``xp`` array), constant
-        within a window. Each env reads the precomputed 1-4 kHz noise loop from its own random
-        offset."""
+        within a window. Each env reads the precomputed 1-4 kHz noise loop (``windows``: its every
+        T-sample stretch) from its own random offset."""
         n, s = level.shape
-        loop = self._scrape_loop
-        start = torch.randint(loop.numel() - self.samples_per_step, (n,), generator=self._rng(loop.device),
-                              device=loop.device)
-        windows = view(loop.unfold(0, self.samples_per_step, 1), xp)  # [offsets, T], a strided view
+        device = self._tail.device
+        start = torch.randint(windows.shape[0] - 1, (n,), generator=self._rng(device), device=device)
         band = windows[view(start, xp)].reshape(n, s, -1)  # [N, S, W]
         return (band * level[..., None]).reshape(n, self.samples_per_step)
 
     def silence(self, batch: int, device: torch.device) -> torch.Tensor:
         """Audio of a step in which nothing sounds, [batch, T]: the floor noise only."""
-        audio = torch.zeros(batch, self.samples_per_step, device=device)
-        return audio + self.noise_std * self._noise((batch, self.samples_per_step), device) if self.noise_std else audio
+        if not self.noise_std:
+            return torch.zeros(batch, self.samples_per_step, device=device)
+        audio = self._noise((batch, self.samples_per_step), device)
+        samples = view(audio, namespace(audio))
+        samples *= self.noise_std
+        return audio
 
     # -- TorchRL hooks -----------------------------------------------------------------------
     def _inputs(self, td: TensorDictBase) -> list[torch.Tensor]:
@@ -321,44 +327,42 @@ class ImpactAudio(Transform):
         return tensordict
 
 
-class _StepMap:
-    """One step of ``substeps`` windows of ``window`` samples as one real matrix, for modes ``lam``.
+def step_matrix(lam: torch.Tensor, mode_gain: torch.Tensor, substeps: int, window: int,
+                sample_rate: int) -> torch.Tensor:
+    """One step of ``substeps`` windows of ``window`` samples as one real matrix, for modes ``lam`` [M].
 
     With ``z = exp(lam * window / sr)`` and ``E_j`` the excitation of window ``j``, the complex
     amplitude of mode ``m`` at window ``s``'s start is ``A_s = sum_{j<=s} E_j z^(s-j) + tail z^s``,
     the waveform ``Im(A_s exp(lam t))`` and the next tail ``sum_j E_j z^(S-j) + tail z^S``. All are
-    linear in the excitation and the tail, so ``[excitation, tail] @ weight = [audio, next tail]``:
-    excitation [N, S * B] (window-major, per body: a body's modes share its excitation, weighted by
-    ``mode_gain`` [B, K]), tail [N, 2M] (Re, Im interleaved: the complex tail's real view),
-    audio [N, S * W].
+    linear in the excitation and the tail, so ``[excitation, tail] @ matrix = [audio, next tail]``:
+    excitation [N, S * B] (window-major, per body: a body's K modes share its excitation, weighted
+    by ``mode_gain`` [B, K]), tail [N, 2M] (Re, Im of each mode), audio [N, S * window].
+    Returns float32 [S * B + 2M, S * window + 2M].
     """
-
-    def __init__(self, lam: torch.Tensor, mode_gain: torch.Tensor, substeps: int, window: int,
-                 sample_rate: int, device):
-        self.substeps = substeps
-        bodies, k = mode_gain.shape
-        m = lam.numel()
-        s = torch.arange(substeps)
-        t = torch.arange(window, dtype=torch.float64) / sample_rate
-        basis = torch.exp(lam[:, None] * t)  # [M, W]
-        z = torch.exp(lam * window / sample_rate)  # [M]
-        lag = s[:, None] - s[None, :]  # [S(s), S(j)]
-        tri = torch.where(lag >= 0, z[:, None, None] ** lag.clamp_min(0), 0)  # [M, S(s), S(j)]
-        gain = mode_gain.reshape(m).to(lam.dtype)
-        # Audio from the excitation: [(j, b), (s, w)] = sum_k gain Im(z^(s-j) exp(lam w)), j <= s.
-        ring = torch.einsum("m,msj,mw->jmsw", gain, tri, basis).imag.reshape(substeps, bodies, k, -1).sum(2)
-        # Next tail from the excitation: [(j, b), m] = gain z^(S-j) where mode m is body b's.
-        own = torch.zeros(bodies, m, dtype=lam.dtype)
-        own[torch.arange(m) // k, torch.arange(m)] = gain
-        carry_e = own[None] * (z[None, :] ** (substeps - s)[:, None])[:, None]  # [S(j), B, M]
-        # From the tail: Im(tail c) = Re(tail) Im(c) + Im(tail) Re(c) with c = z^s exp(lam w), and
-        # the next tail is tail z^S.
-        c = torch.einsum("ms,mw->msw", z[:, None] ** s, basis).reshape(m, -1)
-        q = z ** substeps
-        carry_t = torch.zeros(m, 2, m, 2, dtype=torch.float64)
-        idx = torch.arange(m)
-        carry_t[idx, 0, idx, 0], carry_t[idx, 0, idx, 1] = q.real, q.imag
-        carry_t[idx, 1, idx, 0], carry_t[idx, 1, idx, 1] = -q.imag, q.real
-        top = torch.cat([ring.reshape(substeps * bodies, -1), torch.view_as_real(carry_e).reshape(substeps * bodies, -1)], 1)
-        bottom = torch.cat([torch.stack([c.imag, c.real], 1).reshape(2 * m, -1), carry_t.reshape(2 * m, 2 * m)], 1)
-        self.weight = torch.cat([top, bottom]).to(device=device, dtype=torch.float32)  # [S B + 2M, S W + 2M]
+    bodies, k = mode_gain.shape
+    m = lam.numel()
+    s = torch.arange(substeps)
+    t = torch.arange(window, dtype=torch.float64) / sample_rate
+    basis = torch.exp(lam[:, None] * t)  # [M, W]
+    z = torch.exp(lam * window / sample_rate)  # [M]
+    lag = s[:, None] - s[None, :]  # [S(s), S(j)]
+    tri = torch.where(lag >= 0, z[:, None, None] ** lag.clamp_min(0), 0)  # [M, S(s), S(j)]
+    gain = mode_gain.reshape(m).to(lam.dtype)
+    # Audio from the excitation: [(j, b), (s, w)] = sum_k gain Im(z^(s-j) exp(lam w)), j <= s.
+    ring = torch.einsum("m,msj,mw->jmsw", gain, tri, basis).imag.reshape(substeps, bodies, k, -1).sum(2)
+    # Next tail from the excitation: [(j, b), m] = gain z^(S-j) where mode m is body b's.
+    own = torch.zeros(bodies, m, dtype=lam.dtype)
+    own[torch.arange(m) // k, torch.arange(m)] = gain
+    carry_e = own[None] * (z[None, :] ** (substeps - s)[:, None])[:, None]  # [S(j), B, M]
+    # From the tail: Im(tail c) = Re(tail) Im(c) + Im(tail) Re(c) with c = z^s exp(lam w), and
+    # the next tail is tail z^S.
+    c = torch.einsum("ms,mw->msw", z[:, None] ** s, basis).reshape(m, -1)
+    q = z ** substeps
+    carry_t = torch.zeros(m, 2, m, 2, dtype=torch.float64)
+    idx = torch.arange(m)
+    carry_t[idx, 0, idx, 0], carry_t[idx, 0, idx, 1] = q.real, q.imag
+    carry_t[idx, 1, idx, 0], carry_t[idx, 1, idx, 1] = -q.imag, q.real
+    top = torch.cat([ring.reshape(substeps * bodies, -1),
+                     torch.view_as_real(carry_e).reshape(substeps * bodies, -1)], 1)
+    bottom = torch.cat([torch.stack([c.imag, c.real], 1).reshape(2 * m, -1), carry_t.reshape(2 * m, 2 * m)], 1)
+    return torch.cat([top, bottom]).to(torch.float32)

@@ -62,7 +62,7 @@ class Spectrogram(AudioFeature):
         angle = 2 * math.pi * torch.outer(torch.arange(self.n_fft, dtype=torch.float64),
                                           torch.arange(bins, dtype=torch.float64)) / self.n_fft
         basis = torch.cat([torch.cos(angle), -torch.sin(angle)], dim=1) * window[:, None]
-        self.register_buffer("_dft_t", basis.T.contiguous().to(torch.float32))  # [2 * bins, n_fft]
+        self.register_buffer("_dft", basis.to(torch.float32))
         self._frames_cache: tuple | None = None
         # Expected |X|^2 of white noise of variance s^2 in one bin: s^2 * sum(w^2).
         floor_power = dbfs_to_amplitude(noise_floor_dbfs) ** 2 * float(window.square().sum())
@@ -73,12 +73,13 @@ class Spectrogram(AudioFeature):
         edge[0] += _REAL_BIN_MARGIN_DB
         if self.n_fft % 2 == 0:
             edge[-1] += _REAL_BIN_MARGIN_DB
-        self.register_buffer("_offset", (2.0 * edge / self.dynamic_range_db + 1.0)[:, None])  # [bins, 1]
+        self.register_buffer("_offset", 2.0 * edge / self.dynamic_range_db + 1.0)
 
-    def _frames(self, batch: int, samples: int, device: torch.device, xp):
-        """A zero-padded buffer [batch, pad + samples + pad] (``xp``) and its frames, a strided view of
-        it [batch, n_fft, n_frames]: frame t is centred on sample t * hop (as torch.stft's
-        center=True). Cached: each call writes the audio into the buffer's middle."""
+    def _frames(self, batch: int, samples: int, device: torch.device, xp) -> tuple:
+        """The arrays (``xp``) of a call on [batch, samples] audio, cached: a zero-padded buffer
+        [batch, pad + samples + pad] and its frames, a strided view of it [batch, n_frames, n_fft]
+        (frame t is centred on sample t * hop, as torch.stft's center=True); the DFT basis and the
+        dB offset. Each call writes its audio into the buffer's middle."""
         key = (batch, samples, device, xp)
         if self._frames_cache is None or self._frames_cache[0] != key:
             frames = 1 + samples // self.hop
@@ -87,8 +88,9 @@ class Spectrogram(AudioFeature):
                                  f"{self.n_frames} frames asked for")
             pad = self.n_fft // 2
             buffer = torch.zeros(batch, pad + samples + pad, device=device)
-            view_ = buffer.as_strided((batch, self.n_fft, self.n_frames), (buffer.shape[1], 1, self.hop))
-            self._frames_cache = (key, view(buffer, xp), view(view_, xp))
+            framed = buffer.as_strided((batch, self.n_frames, self.n_fft), (buffer.shape[1], self.hop, 1))
+            self._frames_cache = (key, *(view(t, xp) for t in (buffer, framed, self._dft.to(device),
+                                                               self._offset.to(device))))
         return self._frames_cache[1:]
 
     def _apply_transform(self, audio: torch.Tensor) -> torch.Tensor:
@@ -96,15 +98,15 @@ class Spectrogram(AudioFeature):
         xp = namespace(audio)
         samples = audio.shape[-1]
         x = view(audio, xp).reshape(-1, samples)
-        buffer, frames = self._frames(x.shape[0], samples, audio.device, xp)
+        buffer, frames, dft, offset = self._frames(x.shape[0], samples, audio.device, xp)
         pad = self.n_fft // 2
         buffer[:, pad:pad + samples] = x
-        re_im = view(self._dft_t, xp) @ frames  # [B, 2F, T]: Re rows then Im rows
-        bins = re_im.shape[-2] // 2
+        re_im = frames @ dft  # [B, T, 2F]: Re columns then Im columns
         re_im = re_im * re_im
-        power = re_im[:, :bins] + re_im[:, bins:] + 1e-20  # [B, F, T]
+        bins = re_im.shape[-1] // 2
+        power = re_im[..., :bins] + re_im[..., bins:] + 1e-20  # [B, T, F]
         # 10 log10(p) mapped from [edge, edge + range] to [-1, 1].
-        spec = (xp.log10(power) * (20.0 / self.dynamic_range_db) - view(self._offset, xp)).clip(-1.0, 1.0)
+        spec = (xp.log10(power) * (20.0 / self.dynamic_range_db) - offset).clip(-1.0, 1.0).swapaxes(-1, -2)
         return to_tensor(spec).reshape(*audio.shape[:-1], 1, bins, self.n_frames)
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
