@@ -16,10 +16,11 @@ units: 1.0 is 0 dBFS.
 Modes of equal frequency add linearly, so the state is one complex amplitude per mode of a fixed
 bank: every material's modes (at the cube size) plus the table's and the robot's. Within a step the
 amplitude at each substep's window start is ``A_s = sum_{j<=s} E_j z^(s-j) + tail z^s`` with
-``z = exp(lambda * window)``, ``lambda = -d + 2 pi i f``: a triangular matrix product, vectorised
-over envs, modes and substeps. The waveform is ``Im(A_s * exp(lambda t))`` inside each window (sine
-phase: a mode starts at zero). The ring-out at the step's end is the per-env ``tail``, carried into
-later steps and cleared only for the envs being reset.
+``z = exp(lambda * window)``, ``lambda = -d + 2 pi i f``, and the waveform is
+``Im(A_s * exp(lambda t))`` inside each window (sine phase: a mode starts at zero). Both, and the
+ring-out at the step's end (the per-env ``tail``, carried into later steps and cleared only for the
+envs being reset), are linear in the excitation and the tail: one precomputed real matrix
+(:func:`step_matrix`) makes a step's audio and next tail in one product, vectorised over envs.
 """
 
 from __future__ import annotations

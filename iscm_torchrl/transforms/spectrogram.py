@@ -6,10 +6,11 @@ and ``hop = 25`` samples (1.56 ms) gives 33 frames with ``center=True`` (zero pa
 edges), of which the first 32 are kept (the 33rd is centred on the next step's first sample). Hann
 window of 62 samples (periodic, torch's default).
 
-The STFT is computed as one matrix product of the zero-padded frames with the Hann-windowed
-real DFT basis (numpy on the CPU, see :mod:`._backend`): the same numbers as ``torch.stft(audio, 62, 25, window=hann, center=True,
-pad_mode="constant")[..., :32]`` (a test checks it), at a quarter of its cost on 62-sample frames,
-where the FFT's per-call overhead dominates. Power ``|X|^2`` in dB is mapped linearly to [-1, 1] over
+The STFT is computed as one matrix product of the frames (a strided view of a zero-padded buffer,
+no copy) with the Hann-windowed real DFT basis (numpy on the CPU, see :mod:`._backend`): the same
+numbers as ``torch.stft(audio, 62, 25, window=hann, center=True, pad_mode="constant")[..., :32]``
+(a test checks it), at a fraction of its cost on 62-sample frames, where the FFT's per-call
+overhead dominates. Power ``|X|^2`` in dB is mapped linearly to [-1, 1] over
 ``[floor + margin_db, floor + margin_db + dynamic_range_db]`` and clipped, where ``floor`` is the
 expected power of the microphone noise (``noise_floor_dbfs``) in one bin. The margin (12 dB)
 puts the noise's power fluctuations below the lower edge, so silence reads exactly -1: the
