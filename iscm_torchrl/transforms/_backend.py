@@ -21,9 +21,14 @@ import torch
 NUMPY_MAX_BATCH = 16  # envs
 
 
+def backend(batch: int, device: torch.device) -> ModuleType:
+    """``numpy`` for at most :data:`NUMPY_MAX_BATCH` envs on the CPU, else ``torch``."""
+    return np if device.type == "cpu" and batch <= NUMPY_MAX_BATCH else torch
+
+
 def namespace(x: torch.Tensor) -> ModuleType:
-    """``numpy`` for a CPU tensor of at most :data:`NUMPY_MAX_BATCH` envs (dim 0), else ``torch``."""
-    return np if x.device.type == "cpu" and (x.ndim == 0 or x.shape[0] <= NUMPY_MAX_BATCH) else torch
+    """:func:`backend` of a tensor whose dim 0 is the envs."""
+    return backend(x.shape[0] if x.ndim else 0, x.device)
 
 
 def view(x: torch.Tensor, xp: ModuleType):

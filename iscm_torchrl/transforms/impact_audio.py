@@ -37,7 +37,7 @@ from torchrl.envs.transforms.utils import _get_reset
 
 from iscm_torchrl.materials import MATERIALS, get_material
 
-from ._backend import namespace, view
+from ._backend import backend, namespace, view
 
 __all__ = ["ImpactAudio", "IMPULSE_KEYS"]
 
@@ -172,8 +172,6 @@ class ImpactAudio(Transform):
             self._map_cache = (key, *(view(t, xp) for t in (weight.to(device), self._excites.to(device), windows)))
         return self._map_cache[1:]
 
-    def _noise(self, shape: tuple[int, ...], device: torch.device) -> torch.Tensor:
-        return torch.randn(shape, generator=self._rng(device), device=device)
 
     def _rng(self, device: torch.device) -> torch.Generator:
         if self._generator is None or self._generator.device != device:
@@ -226,12 +224,16 @@ class ImpactAudio(Transform):
         if int(mat.min()) < 0 or int(mat.max()) >= len(MATERIALS):
             raise ValueError(f"ImpactAudio: material ids must be in [0, {len(MATERIALS)}), "
                              "rows of iscm_torchrl.materials.MATERIALS")
-        n, _, s = impulse.shape
+        n, c, s = impulse.shape
         device = impulse.device
         weight, excites, windows = self._step_arrays(s, device, xp)
         self._ensure_tail(n, device)
         ringing = loudest > 0 or self._tail_level >= _SILENT_TAIL
-        scraping = self.scrape_gain > 0 and scrape_max > 0
+        # Independent noise per cube adds in power: at most sqrt(C) times the loudest cube's level,
+        # itself at most gain * scrape_max / min_distance. Creeping contacts 20 dB under the floor
+        # are inaudible: their noise is skipped (the bound skips most without computing a level).
+        audible = _INAUDIBLE * self.noise_std
+        scraping = scrape_max > 0 and self.scrape_gain * scrape_max * math.sqrt(c) / self.min_distance >= audible
         audio = self.silence(n, device)
         out = view(audio, xp)
         if not ringing and self._tail_level:
@@ -255,10 +257,9 @@ class ImpactAudio(Transform):
             tail[...] = ring[:, self.samples_per_step:]
             self._tail_level = float(abs(tail).max())
         if scraping:
-            # Independent noise per cube adds in power: one stream at the root-sum-square level.
+            # One noise stream at the root-sum-square level of the cubes'.
             level = (((scrape_a / distance_a) ** 2).sum(1) ** 0.5) * self.scrape_gain  # [N, S]
-            # Creeping contacts 20 dB under the floor are inaudible: skip their noise.
-            if float(level.max()) >= _INAUDIBLE * self.noise_std:
+            if float(level.max()) >= audible:
                 out += self._scrape_noise(level, windows, xp)
         return audio
 
@@ -276,8 +277,8 @@ class ImpactAudio(Transform):
         """Audio of a step in which nothing sounds, [batch, T]: the floor noise only."""
         if not self.noise_std:
             return torch.zeros(batch, self.samples_per_step, device=device)
-        audio = self._noise((batch, self.samples_per_step), device)
-        samples = view(audio, namespace(audio))
+        audio = torch.randn(batch, self.samples_per_step, generator=self._rng(device), device=device)
+        samples = view(audio, backend(batch, device))
         samples *= self.noise_std
         return audio
 
