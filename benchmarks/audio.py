@@ -1,22 +1,28 @@
 """Cost of the sound transforms (ImpactAudio, Spectrogram, SoundEvent) per env step.
 
-Usage: ``python benchmarks/audio.py [--steps 300] [--batch 1024]``
+Usage: ``python benchmarks/audio.py [--steps 300] [--repeats 3] [--batch 1024]``
 
 Rows, all from one run:
 - the env step itself (PushOutThree-v1, rgb 84x84 + impulses, TorchRL env, no sound), random
   actions: the reference, as in ``benchmarks/env.py``;
-- the three transforms on 1 env as ``TransformedEnv`` runs them (``Compose._step``), on the
-  impulses of recorded PushOut steps: random-action episodes (mostly silence, as early
-  pre-training), scripted-pusher episodes (an impact or a ring-out in about half the steps), and
-  steps that all hold an impact (the worst case);
+- in the env: the time spent inside the three transforms (``Compose._step`` as ``TransformedEnv``
+  calls it) while a live env with sound steps, with random actions (mostly silence, as early
+  pre-training) and with the scripted pusher (an impact or a ring-out in about half the steps).
+  This is what a user pays: the env step between two calls evicts the transforms' code and data
+  from the CPU caches, so every call starts cold;
+- replayed: the same transforms called back to back on the impulses recorded from those episodes
+  (warm caches), and on steps that all hold an impact; the difference to the rows above is the
+  cold-cache cost;
 - the three transforms on ``--batch`` envs at once (synthetic impulses: an impact in 10% of the
   (env, cube) pairs each step, scraping in 20%): env-steps/s.
-With CUDA, the batched row is repeated on the GPU with 4,096 envs.
+Each 1-env row is the median of ``--repeats`` runs. With CUDA, the batched row is repeated on the
+GPU with 4,096 envs.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import torch
@@ -38,9 +44,53 @@ def _per_call(fn, repeats: int) -> float:
     return (time.perf_counter() - t) / repeats
 
 
-def _transforms_cost(steps: list[TensorDict]) -> float:
-    """Seconds per step of the three transforms over ``steps`` (one env each), as TransformedEnv
-    calls them: ``Compose._step(tensordict, next_tensordict)``."""
+def _random_policy(env, steps: int):
+    """Uniform random actions, drawn before timing."""
+    actions = iter(torch.rand(steps, *env.action_spec.shape) * 2 - 1)
+    return lambda td: td.set("action", next(actions))
+
+
+def _episodes(env, steps: int, scripted: bool) -> TensorDict:
+    """``steps`` steps of ``env`` (random or scripted-pusher episodes), stacked [1, steps]."""
+    if not scripted:
+        env.reset()
+        return env.rollout(steps, _random_policy(env, steps), break_when_any_done=False)
+    parts, done = [], 0
+    while done < steps:
+        td = env.reset()
+        policy = scripted_policy(env.maniskill_env)
+        parts.append(env.rollout(min(policy.num_steps, steps - done), policy, auto_reset=False, tensordict=td))
+        done += parts[-1].shape[-1]
+    return torch.cat(parts, -1)
+
+
+class _Timed:
+    """Wraps a Compose's ``_step`` and sums the seconds spent inside it."""
+
+    def __init__(self, compose: Compose):
+        self.seconds, self._step = 0.0, compose._step
+        compose._step = self
+
+    def __call__(self, tensordict, next_tensordict):
+        t = time.perf_counter()
+        out = self._step(tensordict, next_tensordict)
+        self.seconds += time.perf_counter() - t
+        return out
+
+
+def _in_env(env, steps: int, scripted: bool) -> tuple[float, TensorDict]:
+    """Seconds per step inside the sound transforms of a live ``env``, and the steps' data."""
+    timer = _Timed(env.transform)
+    _episodes(env, 20, scripted)  # warm-up
+    timer.seconds = 0.0
+    td = _episodes(env, steps, scripted)
+    env.transform._step = timer._step
+    return timer.seconds / steps, td
+
+
+def _replayed(steps: list[TensorDict]) -> float:
+    """Seconds per step of the three transforms called back to back on recorded ``steps`` (one env
+    each), as TransformedEnv calls them: ``Compose._step(tensordict, next_tensordict)``."""
     compose = Compose(*sound_transforms())
     empty = TensorDict(batch_size=[1])
     for td in steps[:50]:  # warm-up
@@ -63,42 +113,48 @@ def _synthetic(n: int, device: str, gen: torch.Generator) -> TensorDict:
         mic_distance=torch.full((n, c), 0.8, device=device)), batch_size=[n])
 
 
+def _hits(td: TensorDict) -> int:
+    return int((td["next", "impact_impulse"].flatten(-2).amax(-1) > 0).sum())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--batch", type=int, default=1024)
     args = parser.parse_args()
 
-    env = make_env("push_out_three", sound=False, frame_stack=1, seed=0)
+    plain = make_env("push_out_three", sound=False, frame_stack=1, seed=0)
+    loud = make_env("push_out_three", sound=True, frame_stack=1, seed=0)
+    env_steps, costs, recorded = [], {False: [], True: []}, {}
+    for _ in range(args.repeats):  # interleaved, so that a slow phase of the machine hits all rows
+        t = time.perf_counter()
+        _episodes(plain, args.steps, scripted=False)
+        env_steps.append((time.perf_counter() - t) / args.steps)
+        for scripted in (False, True):
+            cost, recorded[scripted] = _in_env(loud, args.steps, scripted)
+            costs[scripted].append(cost)
+    plain.close()
+    loud.close()
+    env_step = statistics.median(env_steps)
 
-    def record(td) -> list[TensorDict]:
-        return list(td["next"][0].select(*IMPULSE_KEYS).unsqueeze(1).unbind(0))
+    def row(name, where, sec):
+        return name, where, sec, sec / env_step
 
-    scripted: list[TensorDict] = []
-    while len(scripted) < args.steps:
-        td = env.reset()
-        policy = scripted_policy(env.maniskill_env)
-        scripted += record(env.rollout(policy.num_steps, policy, auto_reset=False, tensordict=td))
-    actions = iter(torch.rand(args.steps + 1, 1, 4) * 2 - 1)
+    rows = [("env step (TorchRL env, rgb 84x84 + impulses, no sound), random actions", "cpu x1", env_step, None)]
+    names = {False: "random-action episodes", True: "scripted-pusher episodes"}
+    for scripted in (False, True):
+        rows.append(row(f"in the env, {names[scripted]} ({_hits(recorded[scripted])}/{args.steps} steps with an impact)",
+                        "cpu x1", statistics.median(costs[scripted])))
+    for scripted in (False, True):
+        steps = list(recorded[scripted]["next"][0].select(*IMPULSE_KEYS).unsqueeze(1).unbind(0))
+        rows.append(row(f"replayed, {names[scripted]}", "cpu x1", statistics.median(_replayed(steps) for _ in range(args.repeats))))
+    steps = list(recorded[True]["next"][0].select(*IMPULSE_KEYS).unsqueeze(1).unbind(0))
+    impacts = [td for td in steps if td["impact_impulse"].any()]
+    impacts = (impacts * (args.steps // max(len(impacts), 1) + 1))[: args.steps]
+    rows.append(row(f"replayed, every step an impact ({len(impacts)}/{len(impacts)})", "cpu x1",
+                    statistics.median(_replayed(impacts) for _ in range(args.repeats))))
 
-    def random_policy(td):
-        return td.set("action", next(actions))
-
-    env.reset()
-    t = time.perf_counter()
-    randomly = record(env.rollout(args.steps, random_policy, break_when_any_done=False))
-    env_step = (time.perf_counter() - t) / args.steps
-    env.close()
-
-    rows = [("env step (TorchRL env, rgb 84x84 + impulses), random actions", "cpu x1", env_step, None)]
-    scripted = scripted[: args.steps]
-    loud = [td for td in scripted if td["impact_impulse"].any()]
-    for name, steps in (("random-action episodes", randomly), ("scripted-pusher episodes", scripted),
-                        ("every step an impact", (loud * (args.steps // max(len(loud), 1) + 1))[: args.steps])):
-        hits = sum(bool(td["impact_impulse"].any()) for td in steps)
-        cost = _transforms_cost(steps)
-        rows.append((f"sound transforms, {name} ({hits}/{len(steps)} steps with an impact)", "cpu x1",
-                     cost, cost / env_step))
     gen = torch.Generator().manual_seed(0)
     batches = [("cpu", args.batch)] + ([("cuda", 4096)] if torch.cuda.is_available() else [])
     for device, n in batches:
