@@ -45,8 +45,8 @@ def _per_call(fn, repeats: int) -> float:
 
 
 def _random_policy(env, steps: int):
-    """Uniform random actions, drawn before timing."""
-    actions = iter(torch.rand(steps, *env.action_spec.shape) * 2 - 1)
+    """Uniform random actions (seeded), drawn before timing."""
+    actions = iter(torch.rand(steps, *env.action_spec.shape, generator=torch.Generator().manual_seed(0)) * 2 - 1)
     return lambda td: td.set("action", next(actions))
 
 
@@ -81,10 +81,12 @@ class _Timed:
 def _in_env(env, steps: int, scripted: bool) -> tuple[float, TensorDict]:
     """Seconds per step inside the sound transforms of a live ``env``, and the steps' data."""
     timer = _Timed(env.transform)
-    _episodes(env, 20, scripted)  # warm-up
-    timer.seconds = 0.0
-    td = _episodes(env, steps, scripted)
-    env.transform._step = timer._step
+    try:
+        _episodes(env, 20, scripted)  # warm-up
+        timer.seconds = 0.0
+        td = _episodes(env, steps, scripted)
+    finally:
+        del env.transform._step  # the class's method again
     return timer.seconds / steps, td
 
 
@@ -113,8 +115,13 @@ def _synthetic(n: int, device: str, gen: torch.Generator) -> TensorDict:
         mic_distance=torch.full((n, c), 0.8, device=device)), batch_size=[n])
 
 
-def _hits(td: TensorDict) -> int:
-    return int((td["next", "impact_impulse"].flatten(-2).amax(-1) > 0).sum())
+def _counts(td: TensorDict) -> str:
+    """How many of the steps in ``td`` hold an impact, a scraping contact and a sound event."""
+    def steps(key):
+        return int((td["next", key].flatten(2).amax(-1) > 0).sum())
+
+    return (f"of {td.shape[-1]} steps: {steps('impact_impulse')} with an impact, {steps('scrape')} with a "
+            f"scraping contact, {steps('sound_event')} with a sound event; last run")
 
 
 def main() -> None:
@@ -144,7 +151,7 @@ def main() -> None:
     rows = [("env step (TorchRL env, rgb 84x84 + impulses, no sound), random actions", "cpu x1", env_step, None)]
     names = {False: "random-action episodes", True: "scripted-pusher episodes"}
     for scripted in (False, True):
-        rows.append(row(f"in the env, {names[scripted]} ({_hits(recorded[scripted])}/{args.steps} steps with an impact)",
+        rows.append(row(f"in the env, {names[scripted]} ({_counts(recorded[scripted])})",
                         "cpu x1", statistics.median(costs[scripted])))
     for scripted in (False, True):
         steps = list(recorded[scripted]["next"][0].select(*IMPULSE_KEYS).unsqueeze(1).unbind(0))

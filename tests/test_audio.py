@@ -168,15 +168,21 @@ def test_spectrogram_grid_is_the_stft_itself():
     assert set(out[0, 0].argmax(0).tolist()) <= {7, 8}
 
 
-def test_spectrogram_equals_torch_stft():
-    spec = Spectrogram()
-    x = torch.randn(3, T, generator=torch.Generator().manual_seed(0)) * 0.05
-    stft = torch.stft(x, 62, hop_length=25, window=torch.hann_window(62), center=True, pad_mode="constant",
+@pytest.mark.parametrize("n_fft, samples", [(62, T), (63, 775)])  # the default; an odd window whose last frame ends at the right pad's end
+def test_spectrogram_equals_torch_stft(n_fft, samples):
+    spec = Spectrogram(n_fft=n_fft)
+    x = torch.randn(3, samples, generator=torch.Generator().manual_seed(0)) * 0.05
+    stft = torch.stft(x, n_fft, hop_length=25, window=torch.hann_window(n_fft), center=True, pad_mode="constant",
                       return_complex=True)[..., :32]
-    edge = torch.full((32, 1), spec.low_db)
-    edge[[0, 31]] += 4.0  # the real DC and Nyquist bins have a 4 dB higher lower edge
+    bins = n_fft // 2 + 1
+    edge = torch.full((bins, 1), spec.low_db)
+    edge[[0, bins - 1] if n_fft % 2 == 0 else [0]] += 4.0  # the real DC (and Nyquist) bins: a 4 dB higher edge
     ref = ((10 * torch.log10(stft.abs() ** 2 + 1e-20) - edge) / spec.dynamic_range_db * 2 - 1).clamp(-1, 1)
-    assert torch.allclose(spec._apply_transform(x)[:, 0], ref, atol=1e-4)
+    out = spec._apply_transform(x)
+    assert out.shape == (3, 1, bins, 32)
+    # With an odd window torch.stft stops a frame early (its last frame would need one sample of
+    # padding more than it adds); ours zero-pads it.
+    assert torch.allclose(out[:, 0, :, :ref.shape[-1]], ref, atol=1e-4)
 
 
 def test_sound_event_margin():

@@ -2,7 +2,7 @@
 
 The transforms' per-step arithmetic for one env runs on small arrays (a few thousand numbers),
 where torch's per-operation dispatch (3-6 us) costs more than the arithmetic; numpy's is under
-1 us. For large batches torch's multi-threaded kernels win (measured: 1,024 envs take 12 us an
+1 us. For large batches torch's multi-threaded kernels win (measured: 1,024 envs take 10 us an
 env-step with torch, 32 with numpy). CPU tensors are viewed as numpy arrays without a copy, and
 the results viewed back. The math is
 written once with the operators, methods and ``xp.*`` functions that numpy and torch share

@@ -43,8 +43,9 @@ __all__ = ["ImpactAudio", "IMPULSE_KEYS"]
 
 # in_keys, in this order: impact impulse [N, C, S] (N*s), partner [N, C, S] (int), scrape [N, C, S]
 # (W), material id [N, C] (int), microphone distance [N, C] (m).
-# Below this mode amplitude (-120 dBFS) a tail is inaudible and is dropped.
-_SILENT_TAIL = 1e-6
+# Below this mode amplitude (-120 dBFS) a tail is inaudible and is dropped. The tail's level is
+# its largest |Re| or |Im|, at least 1/sqrt(2) of the largest mode amplitude.
+_SILENT_TAIL = 1e-6 / math.sqrt(2)
 _INAUDIBLE = 0.1  # scrape noise below this fraction of the floor's RMS (-20 dB) is not added
 IMPULSE_KEYS = ("impact_impulse", "impact_partner", "scrape", "material_id", "mic_distance")
 _PARTNER_TABLE, _PARTNER_ROBOT = 1, 2  # as in iscm_torchrl.tasks.contact_impulses
@@ -172,7 +173,6 @@ class ImpactAudio(Transform):
             self._map_cache = (key, *(view(t, xp) for t in (weight.to(device), self._excites.to(device), windows)))
         return self._map_cache[1:]
 
-
     def _rng(self, device: torch.device) -> torch.Generator:
         if self._generator is None or self._generator.device != device:
             self._generator = torch.Generator(device=device).manual_seed(self.seed)
@@ -201,7 +201,7 @@ class ImpactAudio(Transform):
                    material: torch.Tensor, distance: torch.Tensor) -> torch.Tensor:
         """One step of audio [*B, T] from impulse, partner, scrape [*B, C, S], material, distance [*B, C].
 
-        Any batch shape ``B`` (flattened inside: the tail is kept per env, [prod(B), M]).
+        Any batch shape ``B`` (flattened inside: the tail is kept per env, [prod(B), 2M]).
         Advances the per-env tail (the ring-out carried into the next step).
         """
         batch, (c, s) = impulse.shape[:-2], impulse.shape[-2:]
@@ -233,7 +233,9 @@ class ImpactAudio(Transform):
         # itself at most gain * scrape_max / min_distance. Creeping contacts 20 dB under the floor
         # are inaudible: their noise is skipped (the bound skips most without computing a level).
         audible = _INAUDIBLE * self.noise_std
-        scraping = scrape_max > 0 and self.scrape_gain * scrape_max * math.sqrt(c) / self.min_distance >= audible
+        # (The bound gets 0.1% of slack: the level is computed in float32.)
+        scraping = self.scrape_gain > 0 and scrape_max > 0 and \
+            self.scrape_gain * scrape_max * math.sqrt(c) / self.min_distance * 1.001 >= audible
         audio = self.silence(n, device)
         out = view(audio, xp)
         if not ringing and self._tail_level:
@@ -307,6 +309,9 @@ class ImpactAudio(Transform):
         # The tail's size is the env batch, unknown at construction: take the saved one.
         tail = state_dict.get(prefix + "_tail")
         if tail is not None:
+            if tail.dtype != torch.float32 or tail.ndim != 2 or tail.shape[1] != 2 * self._lambda.numel():
+                raise ValueError(f"ImpactAudio: the saved tail is {tail.dtype} {tuple(tail.shape)}; this version keeps "
+                                 f"float32 [envs, {2 * self._lambda.numel()}] (Re, Im of each mode)")
             self._tail = torch.zeros_like(tail, device=self._tail.device)
         super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
                                       error_msgs)

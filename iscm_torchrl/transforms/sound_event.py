@@ -40,7 +40,6 @@ class SoundEvent(AudioFeature):
         self.frame_length = int(frame_length)
         # Mean-square threshold in full-scale units squared.
         self.threshold = 10.0 ** ((noise_floor_dbfs + margin_db) / 10.0)
-        self._energy_threshold = self.threshold * self.frame_length  # the same, on a frame's sum of squares
         self.noise_floor_dbfs, self.margin_db = float(noise_floor_dbfs), float(margin_db)
 
     def _apply_transform(self, audio: torch.Tensor) -> torch.Tensor:
@@ -49,7 +48,7 @@ class SoundEvent(AudioFeature):
         t = audio.shape[-1] - audio.shape[-1] % self.frame_length
         frames = view(audio, xp)[..., :t].reshape(*audio.shape[:-1], -1, self.frame_length)
         loudest = xp.amax((frames * frames).sum(-1), -1)  # energy of the loudest frame
-        return to_tensor(loudest > self._energy_threshold).reshape(*audio.shape[:-1], 1)
+        return to_tensor(loudest > self.threshold * self.frame_length).reshape(*audio.shape[:-1], 1)
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
         for in_key, out_key in zip(self.in_keys, self.out_keys):

@@ -78,7 +78,7 @@ class Spectrogram(AudioFeature):
 
     def _frames(self, batch: int, samples: int, device: torch.device, xp) -> tuple:
         """The arrays (``xp``) of a call on [batch, samples] audio, cached: a zero-padded buffer
-        [batch, pad + samples + pad] and its frames, a strided view of it [batch, n_frames, n_fft]
+        [batch, n_fft // 2 + samples + n_fft - n_fft // 2] and its frames, a strided view of it [batch, n_frames, n_fft]
         (frame t is centred on sample t * hop, as torch.stft's center=True); the DFT basis and the
         dB offset. Each call writes its audio into the buffer's middle."""
         key = (batch, samples, device, xp)
@@ -87,8 +87,8 @@ class Spectrogram(AudioFeature):
             if frames < self.n_frames:
                 raise ValueError(f"Spectrogram: {samples} samples give {frames} frames with hop {self.hop}; "
                                  f"{self.n_frames} frames asked for")
-            pad = self.n_fft // 2
-            buffer = torch.zeros(batch, pad + samples + pad, device=device)
+            left = self.n_fft // 2
+            buffer = torch.zeros(batch, left + samples + self.n_fft - left, device=device)
             framed = buffer.as_strided((batch, self.n_frames, self.n_fft), (buffer.shape[1], self.hop, 1))
             self._frames_cache = (key, *(view(t, xp) for t in (buffer, framed, self._dft.to(device),
                                                                self._offset.to(device))))
