@@ -267,6 +267,15 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str]]:
 
 
 # -- figures --------------------------------------------------------------------------------------
+# The range each plotted metric's samples lie in: a PushOut episode returns -1 (no success) up to
+# 1 - 1/50; counts and distances are >= 0, fractions <= 1. A mean cannot leave it, but the t
+# interval of two or three seeds can (t = 12.7 for two), which would only stretch the axes: bands
+# are clipped to it.
+BOUNDS: dict[str, tuple[float | None, float | None]] = {
+    "train/episode_reward": (-1.0, 1.0), "explore/impacts": (0.0, None),
+    "explore/cube_displacement": (0.0, None), "explore/sound_fraction": (0.0, 1.0)}
+
+
 def _band(ax, runs: dict[int, Path], stage: str, metric: str, total: int, bins: int, label: str, colour: str,
           dashed: bool) -> None:
     per_seed = np.stack([binned(read_scalar(p, stage, metric), total, bins) for p in runs.values()])
@@ -279,7 +288,10 @@ def _band(ax, runs: dict[int, Path], stage: str, metric: str, total: int, bins: 
             label=f"{label} (n={len(runs)})")
     if not np.isnan(half).all():
         ok &= ~np.isnan(half)
-        ax.fill_between(x[ok], (mean - half)[ok], (mean + half)[ok], color=colour, alpha=0.15, lw=0)
+        lower, upper = mean - half, mean + half
+        if metric in BOUNDS:
+            lower, upper = np.clip(lower, *BOUNDS[metric]), np.clip(upper, *BOUNDS[metric])
+        ax.fill_between(x[ok], lower[ok], upper[ok], color=colour, alpha=0.15, lw=0)
 
 
 def figure_curves(study: Study, variants: tuple[str, ...], title: str, path: Path, bins: int) -> bool:
