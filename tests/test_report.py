@@ -103,3 +103,23 @@ def test_report_without_runs_is_a_one_line_error(tmp_path):
     r = subprocess.run([sys.executable, "-m", "iscm_torchrl.report", f"root={tmp_path}"], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 2 and "no finished runs" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_bands_stay_in_the_range_of_the_metric(tmp_path):
+    """Two seeds far apart: the t interval (t = 12.7) leaves [-1, 1], a PushOut return cannot."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from iscm_torchrl.report import _band
+
+    _fake_run(tmp_path, "ddpg", 0, -1.0)
+    _fake_run(tmp_path, "ddpg", 1, 0.5)
+    runs = {s: tmp_path / "cpu" / "ddpg" / f"seed{s}" for s in (0, 1)}
+    assert mean_ci([-1.0, 0.51])[1] > 5  # unclipped, the band would reach beyond +-5
+    fig, ax = plt.subplots()
+    _band(ax, runs, "finetune_scratch", "train/episode_reward", 100, 2, "DDPG", "k", False)
+    y = np.concatenate([path.vertices[:, 1] for c in ax.collections for path in c.get_paths()])
+    plt.close(fig)
+    assert y.size and y.min() >= -1.0 and y.max() <= 1.0
