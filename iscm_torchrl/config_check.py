@@ -25,7 +25,7 @@ GROUPS = ("task", "agent", "preset")
 STAGES = ("all", "pretrain", "finetune", "eval")
 INITS = ("full", "pr")
 POSITIVE = ("pretrain_frames", "finetune_frames", "frames_per_batch", "batch_size", "buffer_size", "n_step",
-            "update_every", "eval_every", "eval_episodes", "checkpoint_every", "hidden")
+            "update_every", "eval_every", "log_every", "eval_episodes", "checkpoint_every", "hidden")
 
 
 class ConfigError(ValueError):
@@ -107,12 +107,19 @@ def check_config(cfg: DictConfig) -> None:
     agent = cfg.agent
     if agent.curiosity not in ("iscm", "icm", "none"):
         raise ConfigError(f"unknown agent.curiosity {agent.curiosity!r}; allowed: iscm, icm, none")
+    choices = [("objective", ("code", "paper")), ("encoder_loss", ("curiosity", "critic", "none")),
+               ("finetune_encoder_loss", ("critic", "none"))]
+    for key, allowed in choices:
+        if key in agent and agent[key] not in allowed:
+            raise ConfigError(f"unknown agent.{key} {agent[key]!r}; allowed: {', '.join(allowed)}")
+    if cfg.preset.precision not in ("bf16", "fp32"):
+        raise ConfigError(f"unknown preset.precision {cfg.preset.precision!r}; allowed: bf16, fp32")
     if agent.curiosity == "iscm" and agent.mode not in ("discriminator", "regressor"):
         raise ConfigError(f"unknown agent.mode {agent.mode!r}; allowed: discriminator, regressor")
     for key in ("alpha", "beta", "lam"):
         if key in agent and not 0.0 <= agent[key] <= 1.0:
             raise ConfigError(f"agent.{key} must be in [0, 1], got {agent[key]!r}")
-    for key in ("omega", "eps"):
+    for key in ("omega", "eps", "icm_scale", "loss_scale", "crossmodal_scale"):
         if key in agent and not agent[key] > 0:
             raise ConfigError(f"agent.{key} must be positive, got {agent[key]!r}")
     if not 0.0 < cfg.preset.gamma <= 1.0:

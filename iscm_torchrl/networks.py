@@ -1,20 +1,22 @@
-"""Networks of the ISCM agent (DrQ/URLB-style DDPG on pixels), as TensorDict modules.
+"""Networks of the ISCM agent (URLB-style DDPG on pixels), as TensorDict modules.
 
 - :class:`Encoder` phi: 3 stacked RGB frames uint8 [B, 9, 84, 84] -> features [B, F]; pixels are
-  scaled to ``x / 255 - 0.5``, four 3x3 convolutions of 32 channels with ReLU, orthogonal init.
+  scaled to ``x / 255 - 0.5`` (folded into the first convolution's weights), four 3x3 convolutions
+  of 32 channels with ReLU, orthogonal init.
   ``size="paper"``: strides (2, 1, 1, 1) -> 32 x 35 x 35 = 39,200 features (the reference code);
   ``size="lite"``: strides (2, 2, 2, 1) -> 32 x 7 x 7 = 1,568 features, for CPU runs.
 - :class:`Actor`: Linear(F -> 50) LayerNorm Tanh trunk, 1024-1024 ReLU MLP, tanh action.
-- :class:`TwinCritic`: its own 50-d trunk, the action concatenated, two Q heads 1024-1024;
-  ``state_action_value`` [B, 1] is their minimum (clipped double-Q, as the reference's target).
-- :class:`RandomShift`: random-shift augmentation (replicate pad 4, random crop), pixels only.
-- :func:`exploration_noise`: Gaussian action noise, std 0.2 clipped at 0.3, then clipped to [-1, 1].
+- :class:`TwinCritic`: its own 50-d trunk, the action concatenated, two Q heads 1024-1024; it
+  writes both heads and their minimum (clipped double-Q).
+- :class:`RandomShift`: random-shift augmentation (replicate pad 4, random crop) on uint8 pixels.
+- :func:`exploration_noise`: acting noise, Gaussian std 0.2, unclipped, the action clamped to [-1, 1].
+- :class:`SmoothingNoise`: the reference's noise on the actions of the TD target and the actor
+  loss (std 0.2 clipped at 0.3, clamped to [-1 + 1e-6, 1 - 1e-6] with a straight-through gradient).
 
 :func:`make_agent_modules` wires them with keys: the encoder reads ``pixels`` and writes
-``features``; the actor reads ``features`` and writes ``action``; the value network is a
-:class:`SharedEncoder` followed by the critic (``pixels``, ``action`` -> ``state_action_value``), so
-that TorchRL's ``DDPGLoss`` trains the encoder through the critic loss while the actor, which
-reads detached features, does not.
+``features``; the actor reads ``features`` and writes ``action``; the critic reads ``features`` and
+``action`` and writes ``state_action_value`` [B, 1] (the minimum) and ``state_action_value_heads``
+[B, 2].
 """
 
 from __future__ import annotations
@@ -22,21 +24,25 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import TensorDictModule
 from torch import nn
+from torch.nn import functional as F
 from torchrl.envs.utils import ExplorationType, exploration_type
 
-__all__ = ["ENCODER_STRIDES", "Encoder", "SharedEncoder", "Actor", "TwinCritic", "RandomShift", "AgentModules",
-           "make_agent_modules", "exploration_noise", "ExplorationNoise"]
+__all__ = ["ENCODER_STRIDES", "Encoder", "Actor", "TwinCritic", "RandomShift", "AgentModules", "make_agent_modules",
+           "exploration_noise", "ExplorationNoise", "SmoothingNoise", "orthogonal_init"]
 
 ENCODER_STRIDES = {"paper": (2, 1, 1, 1), "lite": (2, 2, 2, 1)}
 TRUNK_DIM = 50
 HIDDEN = 1024
+ACTING_STD = 0.2
+SMOOTHING_STD, SMOOTHING_CLIP, SMOOTHING_EPS = 0.2, 0.3, 1e-6
 
 
 def orthogonal_init(module: nn.Module) -> None:
-    """Orthogonal weights, zero biases (ReLU gain for convolutions), as in the reference code."""
+    """Orthogonal weights, zero biases (ReLU gain for convolutions), as the reference's ``weight_init``.
+
+    Use with ``module.apply``."""
     if isinstance(module, nn.Linear):
         nn.init.orthogonal_(module.weight)
         nn.init.zeros_(module.bias)
@@ -46,7 +52,11 @@ def orthogonal_init(module: nn.Module) -> None:
 
 
 class Encoder(nn.Module):
-    """Stacked frames uint8 [B, C, H, W] -> features [B, F] (``F = out_dim``)."""
+    """Stacked frames uint8 [B, C, H, W] -> features [B, F] (``F = out_dim``).
+
+    Computes ``convnet(pixels / 255 - 0.5)``; the scaling is folded into the first convolution
+    (weights / 255, bias - 0.5 * sum of weights), so the pixels enter as exact integers, also in bf16.
+    """
 
     def __init__(self, size: str = "lite", in_channels: int = 9, image_size: int = 84, channels: int = 32):
         super().__init__()
@@ -61,45 +71,12 @@ class Encoder(nn.Module):
         self.apply(orthogonal_init)
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
-        x = pixels.float() / 255.0 - 0.5
-        h = self.convnet(x.reshape(-1, *x.shape[-3:]))
+        first = self.convnet[0]
+        weight = first.weight / 255.0
+        bias = first.bias - 0.5 * first.weight.sum((1, 2, 3))
+        x = pixels.reshape(-1, *pixels.shape[-3:]).to(weight.dtype)
+        h = self.convnet[1:](F.conv2d(x, weight, bias, first.stride))
         return h.flatten(1).reshape(*pixels.shape[:-3], -1)
-
-
-class SharedEncoder(TensorDictModuleBase):
-    """The encoder as the first module of the value network, computing each features tensor once.
-
-    ``DDPGLoss`` runs its value network on detached copies of the batch, so a critic loss that is
-    to train the encoder must encode the pixels itself. To share that one encoder pass with the
-    curiosity loss, the update step encodes the batch (with gradient) and hands the result over with
-    :meth:`provide`; then, on a call for the same pixels (same storage), this module outputs those
-    features, graph attached, instead of encoding again. Where the tensordict already holds
-    ``features`` (the actor loss, the target on the next observation) they are used as they are.
-    """
-
-    def __init__(self, encoder: Encoder, in_key: str = "pixels", out_key: str = "features"):
-        super().__init__()
-        self.encoder = encoder
-        self.in_keys, self.out_keys = [in_key], [out_key]
-        self._provided: tuple[torch.Tensor, torch.Tensor] | None = None
-
-    def provide(self, pixels: torch.Tensor, features: torch.Tensor) -> None:
-        """Use ``features`` for calls on (views of the storage of) ``pixels``; ``clear()`` after."""
-        self._provided = (pixels, features)
-
-    def clear(self) -> None:
-        self._provided = None
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        out_key = self.out_keys[0]
-        if out_key in tensordict.keys():
-            return tensordict
-        pixels = tensordict.get(self.in_keys[0])
-        if self._provided is not None:
-            given, features = self._provided
-            if pixels.data_ptr() == given.data_ptr() and pixels.shape == given.shape:
-                return tensordict.set(out_key, features)
-        return tensordict.set(out_key, self.encoder(pixels))
 
 
 def _trunk(in_dim: int) -> nn.Sequential:
@@ -125,12 +102,11 @@ class Actor(nn.Module):
 
 
 class TwinCritic(nn.Module):
-    """(features [B, F], action [B, A]) -> min(Q1, Q2) [B, 1].
+    """(features [B, F], action [B, A]) -> (min(Q1, Q2) [B, 1], both heads [B, 2]).
 
-    TorchRL's ``DDPGLoss`` and its TD(0) estimator hold one value per sample, so the critic reports
-    the minimum of its two heads: the actor and the TD target see the clipped double-Q value, as in
-    the reference code, and the regression trains, sample by sample, the head that is lower
-    (the reference regresses both heads). :meth:`heads` gives both.
+    The reference's critic: one trunk, the action concatenated after it, two Q heads. The TD target
+    and the actor read the minimum; the regression trains both heads
+    (:class:`~iscm_torchrl.objectives.TwinQDDPGLoss`).
     """
 
     def __init__(self, feature_dim: int, action_dim: int, hidden: int = HIDDEN):
@@ -140,19 +116,24 @@ class TwinCritic(nn.Module):
         self.q2 = _mlp(TRUNK_DIM + action_dim, 1, hidden)
         self.apply(orthogonal_init)
 
-    def heads(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """Both heads' Q values [B, 2]."""
-        h = torch.cat([self.trunk(features), action], dim=-1)
-        return torch.cat([self.q1(h), self.q2(h)], dim=-1)
+    def heads(self) -> list[nn.Module]:
+        """The Q heads (what a fine-tuning from a pre-trained critic starts afresh)."""
+        return [self.q1, self.q2]
 
-    def forward(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return self.heads(features, action).amin(-1, keepdim=True)
+    def forward(self, features: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = torch.cat([self.trunk(features), action.to(features.dtype)], dim=-1)
+        heads = torch.cat([self.q1(h), self.q2(h)], dim=-1)
+        return heads.amin(-1, keepdim=True), heads
 
 
 class RandomShift(nn.Module):
-    """Random-shift augmentation of images [B, C, H, W] (H == W): replicate-pad ``pad``, crop back.
+    """Random-shift augmentation of images [B, C, H, W] (H == W), any dtype (uint8 stays uint8).
 
-    Each image gets its own integer shift in [-pad, pad] pixels (DrQ), drawn from ``generator``.
+    Each image is shifted by its own integer offsets in [-pad, pad] pixels, edge pixels repeated:
+    the replicate-padded crop of DrQ, which the reference computes with ``grid_sample`` on floats.
+    Here one gather of the flat image by precomputed indices, no padding and no float copy.
+    The offsets are drawn from ``generator`` as ``randint(0, 2 * pad + 1, (B, 2))``, column 0 the
+    horizontal one, as the reference's draw.
     """
 
     def __init__(self, pad: int = 4):
@@ -160,21 +141,19 @@ class RandomShift(nn.Module):
         self.pad = pad
 
     def forward(self, x: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-        b, _, h, w = x.shape
-        padded = nn.functional.pad(x.float(), (self.pad,) * 4, mode="replicate")
-        shift = torch.randint(0, 2 * self.pad + 1, (b, 2), generator=generator, device=x.device)
-        rows = (torch.arange(h, device=x.device)[None, :] + shift[:, :1])[:, :, None]  # [B, H, 1]
-        cols = (torch.arange(w, device=x.device)[None, :] + shift[:, 1:])[:, None, :]  # [B, 1, W]
-        batch = torch.arange(b, device=x.device)[:, None, None]
-        out = padded.permute(0, 2, 3, 1)[batch, rows, cols].permute(0, 3, 1, 2)
-        return out.to(x.dtype) if not x.dtype.is_floating_point else out
+        b, c, h, w = x.shape
+        shift = torch.randint(0, 2 * self.pad + 1, (b, 2), generator=generator, device=x.device) - self.pad
+        rows = (torch.arange(h, device=x.device) + shift[:, 1:]).clamp_(0, h - 1)  # [B, H]
+        cols = (torch.arange(w, device=x.device) + shift[:, :1]).clamp_(0, w - 1)  # [B, W]
+        index = (rows[:, :, None] * w + cols[:, None, :]).reshape(b, 1, h * w).expand(b, c, h * w)
+        return x.reshape(b, c, h * w).gather(2, index).reshape(b, c, h, w)
 
 
-def exploration_noise(action: torch.Tensor, std: float = 0.2, clip: float = 0.3,
+def exploration_noise(action: torch.Tensor, std: float = ACTING_STD,
                       generator: torch.Generator | None = None) -> torch.Tensor:
-    """``action`` plus Gaussian noise of ``std``, the noise clipped to +-``clip``, the sum to [-1, 1]."""
+    """``action`` plus Gaussian noise of ``std`` (unclipped, as the reference acts), clamped to [-1, 1]."""
     noise = torch.randn(action.shape, generator=generator, device=action.device, dtype=action.dtype) * std
-    return (action + noise.clamp(-clip, clip)).clamp(-1.0, 1.0)
+    return (action + noise).clamp(-1.0, 1.0)
 
 
 class ExplorationNoise(nn.Module):
@@ -187,23 +166,45 @@ class ExplorationNoise(nn.Module):
         return exploration_noise(action)
 
 
+class SmoothingNoise(nn.Module):
+    """The noise on the actions the losses evaluate (the TD target's next action, the actor loss's).
+
+    ``a + clip(N(0, std), -clip, clip)`` clamped to ``[-1 + eps, 1 - eps]`` with a straight-through
+    gradient (the clamp passes the gradient unchanged), as the reference's ``TruncatedNormal.sample``.
+    Draws from ``generator`` (the update's, checkpointed); ``std=0`` switches it off.
+    """
+
+    def __init__(self, std: float = SMOOTHING_STD, clip: float = SMOOTHING_CLIP, eps: float = SMOOTHING_EPS,
+                 generator: torch.Generator | None = None):
+        super().__init__()
+        self.std, self.clip, self.eps = float(std), float(clip), float(eps)
+        self.generator = generator
+
+    def forward(self, action: torch.Tensor) -> torch.Tensor:
+        if self.std == 0:
+            return action
+        noise = torch.randn(action.shape, generator=self.generator, device=action.device, dtype=torch.float32)
+        x = action + (noise * self.std).clamp(-self.clip, self.clip).to(action.dtype)
+        return x + (x.clamp(-1.0 + self.eps, 1.0 - self.eps) - x).detach()
+
+
 @dataclass
 class AgentModules:
-    """The agent's TensorDict modules, sharing one encoder."""
+    """The agent's TensorDict modules."""
 
-    encoder: SharedEncoder  # pixels -> features
+    encoder: TensorDictModule  # pixels -> features
     actor: TensorDictModule  # features -> action
-    value: TensorDictSequential  # (pixels, action) -> state_action_value [B, 1]; encoder inside
+    critic: TensorDictModule  # (features, action) -> state_action_value [B, 1], state_action_value_heads [B, 2]
     feature_dim: int
 
 
 def make_agent_modules(action_dim: int, encoder_size: str = "lite", in_channels: int = 9,
                        image_size: int = 84, hidden: int = HIDDEN) -> AgentModules:
-    """Encoder, actor and value network with the keys above (fresh parameters)."""
+    """Encoder, actor and critic with the keys above (fresh parameters, drawn in that order)."""
     encoder = Encoder(encoder_size, in_channels, image_size)
     f = encoder.out_dim
-    enc = SharedEncoder(encoder)
     actor = TensorDictModule(Actor(f, action_dim, hidden), in_keys=["features"], out_keys=["action"])
     critic = TensorDictModule(TwinCritic(f, action_dim, hidden), in_keys=["features", "action"],
-                              out_keys=["state_action_value"])
-    return AgentModules(encoder=enc, actor=actor, value=TensorDictSequential(enc, critic), feature_dim=f)
+                              out_keys=["state_action_value", "state_action_value_heads"])
+    return AgentModules(encoder=TensorDictModule(encoder, in_keys=["pixels"], out_keys=["features"]), actor=actor,
+                        critic=critic, feature_dim=f)

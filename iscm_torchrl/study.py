@@ -7,7 +7,8 @@ begins. Each run's directory is ``<root>/<preset>/<agent>/seed<seed>``; the trai
 checkpoint: run the same command again after a kill and the study goes on.
 
 The seven variants of the paper (Table I, Figs. 3 and 4) come from four trainer runs a seed:
-``ddpg`` fine-tunes from scratch, and each curiosity agent pre-trains once and fine-tunes twice,
+``ddpg`` fine-tunes from scratch with its random encoder frozen (the reference), ``ddpg_enc``
+(not one of the paper's) with the encoder trained by the critic (URLB's DDPG), and each curiosity agent pre-trains once and fine-tunes twice,
 ``init=full`` and ``init=pr`` (:data:`VARIANTS`).
 """
 
@@ -26,6 +27,7 @@ from iscm_torchrl.config_check import ConfigError, exit_on_config_error, run_che
 # Variant name -> (agent, trainer stage): the paper's labels.
 VARIANTS: dict[str, tuple[str, str]] = {
     "DDPG": ("ddpg", "finetune_scratch"),
+    "DDPG-Enc": ("ddpg_enc", "finetune_scratch"),
     "ICM": ("icm", "finetune_full"),
     "ICM-PR": ("icm", "finetune_pr"),
     "ISCM": ("iscm", "finetune_full"),
@@ -33,7 +35,7 @@ VARIANTS: dict[str, tuple[str, str]] = {
     "ISCM/Reg": ("iscm_reg", "finetune_full"),
     "ISCM/Reg-PR": ("iscm_reg", "finetune_pr"),
 }
-AGENT_STAGES = {"ddpg": ("finetune_scratch",), "icm": ("pretrain", "finetune_full", "finetune_pr"),
+AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",), "icm": ("pretrain", "finetune_full", "finetune_pr"),
                 "iscm": ("pretrain", "finetune_full", "finetune_pr"),
                 "iscm_reg": ("pretrain", "finetune_full", "finetune_pr")}
 

@@ -2,8 +2,12 @@
 
 ``stage=all`` (default) pre-trains on ``task`` with sound and the intrinsic reward only (the
 extrinsic reward is logged, never used), then fine-tunes on ``finetune_task`` with sound off and
-the encoder frozen, twice: ``init=full`` (encoder, actor and critic from pre-training) and
-``init=pr`` (the encoder only). ``agent=ddpg`` fine-tunes from scratch. ``stage=pretrain``,
+the encoder frozen, twice: ``init=full`` (encoder, actor and the critic's trunk from pre-training;
+the Q heads and the target critic fresh, as the reference's ``init_from``) and ``init=pr`` (the
+encoder only; actor and critic fresh). ``agent=ddpg`` fine-tunes from scratch with its random
+encoder frozen (the reference), ``agent=ddpg_enc`` with the encoder trained by the critic (URLB).
+Acting and updating interleave: every ``frames_per_batch`` frames, ``frames_per_batch /
+update_every`` updates (the presets: 2 frames, one update, as the reference). ``stage=pretrain``,
 ``stage=finetune`` (with ``init``) and ``stage=eval`` run one part; ``resume=true`` continues the
 run in ``run_dir`` from its checkpoints.
 
@@ -14,7 +18,9 @@ Run directory ``run_dir`` (default ``runs/<task>/<agent>/seed<seed>``): ``config
 ``pretrain``, ``finetune_full``, ``finetune_pr``, ``finetune_scratch``.
 
 Metrics (CSV names): ``train/episode_reward`` (extrinsic, every finished episode, also in
-pre-training), ``train/success``, ``train/<loss or metric>`` (means over the updates of a batch),
+pre-training), ``train/success``, ``train/<loss or metric>`` (means over the updates of ``log_every`` frames;
+with the diagnostics ``q_value``, ``action_saturation``, ``intrinsic_reward_sound`` and
+``intrinsic_reward_silent``),
 ``eval/return`` and ``eval/success`` (deterministic policy, ``eval_episodes`` episodes every
 ``eval_every`` frames), ``train/fps``, and per finished episode ``explore/impacts``,
 ``explore/cube_displacement`` and (with sound) ``explore/sound_fraction`` (see
@@ -23,6 +29,7 @@ pre-training), ``train/success``, ``train/<loss or metric>`` (means over the upd
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import shutil
@@ -39,7 +46,7 @@ from iscm_torchrl.config_check import CONFIG_DIR, ConfigError, check_config, exi
 
 STAGE_NAMES = ("pretrain", "finetune_full", "finetune_pr", "finetune_scratch")
 # What the replay buffer keeps of each transition: what the update reads, and the episode signals.
-REPLAY_KEYS = ("pixels", "action", "sound_event", "spectrogram", ("next", "pixels"), ("next", "reward"),
+REPLAY_KEYS = ("pixels", "action", "spectrogram", ("next", "pixels"), ("next", "reward"),
                ("next", "done"), ("next", "terminated"), ("next", "truncated"))
 
 
@@ -60,22 +67,39 @@ def build_curiosity(cfg: DictConfig, feature_dim: int, action_dim: int):
     from iscm_torchrl.objectives import ICMLoss, ISCMLoss
 
     a, hidden = cfg.agent, cfg.preset.hidden
+    common = dict(hidden=hidden, objective=a.objective, icm_scale=a.icm_scale, loss_scale=a.loss_scale, beta=a.beta,
+                  eps=a.eps)
     if a.curiosity == "icm":
-        return ICMLoss(feature_dim, action_dim, hidden=hidden, beta=a.beta, eps=a.eps)
+        return ICMLoss(feature_dim, action_dim, **common)
     if a.curiosity == "iscm":
-        return ISCMLoss(feature_dim, action_dim, hidden=hidden, mode=a.mode, alpha=a.alpha, beta=a.beta, lam=a.lam,
-                        omega=a.omega, eps=a.eps, batch_mean_crossmodal=a.batch_mean_crossmodal)
+        return ISCMLoss(feature_dim, action_dim, mode=a.mode, crossmodal_scale=a.crossmodal_scale, omega=a.omega,
+                        alpha=a.alpha, lam=a.lam, batch_mean_crossmodal=a.batch_mean_crossmodal, **common)
     return None
 
 
+def load_pretrained(modules, state: dict, init: str) -> None:
+    """Fine-tuning's start from a pre-training checkpoint's ``modules`` ``state``, as the reference's
+    ``init_from``: ``full`` copies the encoder, the actor and the critic's trunk (the Q heads keep
+    their fresh init); ``pr`` copies the encoder and re-initialises the critic (``snapshot_rerandom``),
+    so that it differs from the fresh target critic as there."""
+    from iscm_torchrl.networks import orthogonal_init
+
+    modules.encoder.load_state_dict(state["encoder"])
+    if init == "full":
+        modules.actor.load_state_dict(state["actor"])
+        trunk = {k.removeprefix("module.trunk."): v for k, v in state["critic"].items() if k.startswith("module.trunk.")}
+        modules.critic.module.trunk.load_state_dict(trunk)
+    else:
+        modules.critic.apply(orthogonal_init)
+
+
 def build_policy(modules):
-    """Encoder, actor and exploration noise for acting. The encoder here always encodes: rollouts
-    carry the previous step's ``features`` over, which SharedEncoder would take as given."""
+    """Encoder, actor and exploration noise (std 0.2, unclipped) for acting."""
     from tensordict.nn import TensorDictModule, TensorDictSequential
 
     from iscm_torchrl.networks import ExplorationNoise
 
-    encode = TensorDictModule(modules.encoder.encoder, in_keys=modules.encoder.in_keys, out_keys=modules.encoder.out_keys)
+    encode = modules.encoder
     noise = TensorDictModule(ExplorationNoise(), in_keys=["action"], out_keys=["action"])
     return TensorDictSequential(encode, modules.actor, noise)
 
@@ -153,26 +177,25 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     action_dim = env.action_spec.shape[-1]
     modules = make_agent_modules(action_dim, p.encoder, in_channels=env.observation_spec["pixels"].shape[-3],
                                  hidden=p.hidden)
+    target_critic = copy.deepcopy(modules.critic)  # the reference's target: the fresh critic, before any copy
     if snapshot is not None:  # fine-tuning from pre-training
-        state = checkpoint.load(snapshot)["modules"]
-        modules.encoder.load_state_dict(state["encoder"])
-        if stage == "finetune_full":
-            modules.actor.load_state_dict(state["actor"])
-            modules.value.load_state_dict(state["value"])
+        load_pretrained(modules, checkpoint.load(snapshot)["modules"], "full" if stage == "finetune_full" else "pr")
     curiosity = build_curiosity(cfg, modules.feature_dim, action_dim) if pretrain else None
     device = env.device
-    for m in (modules.encoder, modules.actor, modules.value, curiosity):
+    for m in (modules.encoder, modules.actor, modules.critic, target_critic, curiosity):
         if m is not None:
             m.to(device)
-    updater = CuriosityDDPG(modules, curiosity, stage="pretrain" if pretrain else "finetune", gamma=p.gamma,
-                            tau=p.tau, lr=p.lr, seed=seed)
+    encoder_loss = cfg.agent.encoder_loss if pretrain else cfg.agent.finetune_encoder_loss
+    updater = CuriosityDDPG(modules, curiosity, stage="pretrain" if pretrain else "finetune",
+                            encoder_loss=encoder_loss, gamma=p.gamma, tau=p.tau, lr=p.lr, target_critic=target_critic,
+                            precision=resolve_precision(p.precision, device), seed=seed)
     policy = build_policy(modules)
     rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1, device=device)
     counters = {"frames": 0, "updates": 0, "evals": []}
     if cfg.resume and ckpt_path.exists():
         state = checkpoint.load(ckpt_path, rb)
         updater.load_state_dict(state["updater"])
-        updater.optimizer.load_state_dict(state["optimizer"])
+        updater.load_optimizer_state_dict(state["optimizer"])
         counters = state["counters"]
         checkpoint.set_rng_state(state["rng"])
         updater.generator.set_state(state["augment_rng"])
@@ -187,10 +210,10 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
 
     def save(path: Path, summary: dict | None = None) -> None:
         modules_state = {"encoder": modules.encoder.state_dict(), "actor": modules.actor.state_dict(),
-                         "value": modules.value.state_dict()}
+                         "critic": modules.critic.state_dict()}
         checkpoint.save_atomic(path, {
             "frames": counters["frames"], "counters": counters, "updater": updater.state_dict(),
-            "optimizer": updater.optimizer.state_dict(), "modules": modules_state, "rng": checkpoint.rng_state(),
+            "optimizer": updater.optimizer_state_dict(), "modules": modules_state, "rng": checkpoint.rng_state(),
             "augment_rng": updater.generator.get_state(),
             "config": OmegaConf.to_container(cfg, resolve=True), "summary": summary,
         }, rb if summary is None else None)
@@ -214,6 +237,12 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
         t0, f0 = time.perf_counter(), counters["frames"]
         timing = counters.setdefault("seconds", {"collect": 0.0, "update": 0.0, "eval": 0.0, "checkpoint": 0.0})
         episode_stats = EpisodeStats()
+        metrics: list = []  # the updates since the last log line
+
+        def crossed(every: int) -> bool:
+            """Whether this batch's frames crossed a multiple of ``every``."""
+            return counters["frames"] // every > (counters["frames"] - data.numel()) // every
+
         try:
             tick = time.perf_counter()
             for data in collector:
@@ -232,15 +261,19 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
                         log(f"explore/{name}", value)
                 tick = time.perf_counter()
                 if counters["frames"] >= p.init_random_frames and len(rb) >= p.batch_size:
-                    metrics = [updater(rb.sample()) for _ in range(max(1, data.numel() // int(p.update_every)))]
-                    counters["updates"] += len(metrics)
-                    for key in metrics[0].keys():
-                        log(f"train/{key}", torch.stack([m[key] for m in metrics]).mean())
+                    for _ in range(max(1, data.numel() // int(p.update_every))):
+                        metrics.append(updater(rb.sample()))
+                        counters["updates"] += 1
+                        _record_q(counters, metrics[-1]["q_value"].item())
                     if cfg.collector.workers > 0:  # the workers' policy copies
                         collector.update_policy_weights_()
                 timing["update"] += time.perf_counter() - tick
                 frames = counters["frames"]
-                if frames // p.eval_every > (frames - data.numel()) // p.eval_every or frames >= total:
+                if metrics and (crossed(p.log_every) or frames >= total):
+                    for key in metrics[0].keys():
+                        log(f"train/{key}", torch.stack([m[key] for m in metrics]).nanmean())
+                    metrics.clear()
+                if crossed(p.eval_every) or frames >= total:
                     tick = time.perf_counter()
                     ret, success = evaluate(eval_env, policy, int(p.eval_episodes))
                     timing["eval"] += time.perf_counter() - tick
@@ -248,10 +281,11 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
                     log("eval/return", ret)
                     log("eval/success", success)
                 fps = (frames - f0) / (time.perf_counter() - t0)
-                log("train/fps", fps)
+                if crossed(p.log_every):
+                    log("train/fps", fps)
                 bar.update(data.numel())
                 bar.set_postfix(fps=f"{fps:.0f}", eval=f"{counters['evals'][-1][1]:.2f}" if counters["evals"] else "-")
-                if frames // p.checkpoint_every > (frames - data.numel()) // p.checkpoint_every and frames < total:
+                if crossed(p.checkpoint_every) and frames < total:
                     tick = time.perf_counter()
                     save(ckpt_path)
                     timing["checkpoint"] += time.perf_counter() - tick
@@ -262,7 +296,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     evals = counters["evals"] or [(counters["frames"], *evaluate(eval_env, policy, int(p.eval_episodes)))]
     summary = {"frames": counters["frames"], "updates": counters["updates"],
                "seconds": {k: round(v, 1) for k, v in counters.get("seconds", {}).items()},
-               "final_return": evals[-1][1], "final_success": evals[-1][2],
+               "final_return": evals[-1][1], "final_success": evals[-1][2], "q_value": counters.get("q", {}),
                "best_return": max(e[1] for e in evals), "best_success": max(e[2] for e in evals)}
     save(final_path, summary)
     for stale in [ckpt_path, *ckpt_dir.glob(f"{stage}.rb*")]:  # the periodic checkpoint is superseded
@@ -270,6 +304,30 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     env.close()
     eval_env.close()
     return summary
+
+
+def _record_q(counters: dict, q: float) -> None:
+    """Keep the critic's mean Q on the first update's batch (``start``) and on the first batch
+    1,000 frames later (``after_1000``): the Q scale a fine-tuning starts from, and where it goes."""
+    seen = counters.setdefault("q", {})
+    if "start" not in seen:
+        seen["start"], seen["start_frames"] = q, counters["frames"]
+    elif "after_1000" not in seen and counters["frames"] >= seen["start_frames"] + 1000:
+        seen["after_1000"] = q
+
+
+def resolve_precision(precision: str, device: torch.device | str) -> str:
+    """``bf16`` where the device computes in bfloat16 natively (CUDA; a CPU with AVX-512 BF16 or
+    AMX), else ``fp32``."""
+    if precision != "bf16":
+        return precision
+    if torch.device(device).type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return "fp32"
+    return "bf16" if ("avx512_bf16" in flags or "amx_bf16" in flags) else "fp32"
 
 
 class _EnvFactory:

@@ -1,7 +1,9 @@
-"""Curiosity losses (ICM, ISCM) as TorchRL LossModules, and the update that stacks them with DDPGLoss."""
+"""Curiosity losses (ICM, ISCM) as TorchRL LossModules, the twin-Q DDPG loss, and the update that stacks them."""
 
-from .icm import ICMLoss
-from .iscm import ISCMLoss, RandomAudioEncoder
-from .update import STAGES, CuriosityDDPG
+from .icm import OBJECTIVES, ICMLoss
+from .iscm import ISCMLoss, RandomAudioEncoder, sound_label
+from .twin_q_ddpg import TwinQDDPGLoss
+from .update import ENCODER_LOSSES, PRECISIONS, STAGES, CuriosityDDPG
 
-__all__ = ["ICMLoss", "ISCMLoss", "RandomAudioEncoder", "CuriosityDDPG", "STAGES"]
+__all__ = ["ICMLoss", "ISCMLoss", "RandomAudioEncoder", "TwinQDDPGLoss", "CuriosityDDPG", "sound_label", "STAGES",
+           "OBJECTIVES", "ENCODER_LOSSES", "PRECISIONS"]

@@ -1,17 +1,22 @@
 """ICMLoss: the Intrinsic Curiosity Module as a TorchRL loss on encoder features.
 
 Pathak et al., "Curiosity-driven Exploration by Self-supervised Prediction", ICML 2017
-(https://arxiv.org/abs/1705.05363), in the form used by the ISCM paper (Zhao et al., IROS 2022):
-on features ``h = phi(o_t)``, ``h' = phi(o_{t+n})`` (without gradient) and action ``a_t``,
+(https://arxiv.org/abs/1705.05363), as the ISCM paper (Zhao et al., IROS 2022) uses it. On
+features ``h = phi(o_t)``, ``h' = phi(o_{t+n})`` (without gradient) and action ``a_t``, a forward
+model ``f(h, a) ~ h'`` and an inverse model ``g(h, h') ~ a`` (tanh output). Two forms, chosen by
+``objective``:
 
-- forward model ``f(h, a) ~ h'``: ``L_F = mean_k (f(h, a) - h')_k^2`` per sample;
-- inverse model ``g(h, h') ~ a`` (tanh): ``L_I = mean_k (g(h, h') - a)_k^2`` per sample;
-- ``L_D = beta * L_F + (1 - beta) * L_I``; intrinsic reward ``r = log(L_D + eps)`` per sample,
-  written into the input tensordict at ``("next", "intrinsic_reward")`` [B, 1].
+- ``"code"`` (default; the paper's own code, ``agent/icm.py``): per-sample L2 norms (not squared)
+  ``d_F = ||f(h, a) - h'||``, ``d_I = ||g(h, h') - a||``; loss
+  ``loss_scale * icm_scale * (mean d_F + mean d_I)`` (0.2 x 0.2); reward
+  ``icm_scale * log(d_F + 1)``, the forward error only.
+- ``"paper"`` (the paper's text): per-sample mean squared errors ``L_F``, ``L_I``;
+  ``L_D = beta * L_F + (1 - beta) * L_I``; loss ``E[L_D]``; reward ``log(L_D + eps)``.
 
-The returned losses, ``loss_forward = beta * mean(L_F)`` and ``loss_inverse = (1 - beta) *
-mean(L_I)``, add up to ``E[L_D]``, the encoder's curiosity objective; gradients reach the encoder
-through ``features``.
+``forward`` returns the ``loss_*`` entries (summing to the encoder's curiosity objective, gradients
+reaching the encoder through ``features``) and writes the reward at ``("next", "intrinsic_reward")``
+[B, 1]. :meth:`intrinsic_reward` recomputes it with the current weights: the update calls it after
+its curiosity step, as the reference code does.
 
 Example::
 
@@ -38,7 +43,11 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.objectives import LossModule
 
-__all__ = ["ICMLoss"]
+from iscm_torchrl.networks import orthogonal_init
+
+__all__ = ["ICMLoss", "OBJECTIVES"]
+
+OBJECTIVES = ("code", "paper")
 
 
 def _mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
@@ -46,14 +55,17 @@ def _mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
 
 
 class ICMLoss(LossModule):
-    """Forward and inverse dynamics losses and the curiosity reward ``log(L_D + eps)``.
+    """Forward and inverse dynamics losses and the curiosity reward.
 
     Args:
         feature_dim: F, size of the encoder features.
         action_dim: A.
         hidden: hidden width of both models (the reference: 1024).
-        beta: weight of the forward loss in ``L_D`` (0.5).
-        eps: added inside the log of the reward (1.0).
+        objective: ``"code"`` or ``"paper"`` (see the module docstring).
+        icm_scale: ``"code"``: scale of the loss and of the reward (0.2).
+        loss_scale: ``"code"``: the further factor on the loss (0.2).
+        beta: ``"paper"``: weight of the forward loss in ``L_D`` (0.5).
+        eps: ``"paper"``: added inside the log of the reward (1.0).
     """
 
     @dataclass
@@ -75,12 +87,18 @@ class ICMLoss(LossModule):
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
 
-    def __init__(self, feature_dim: int, action_dim: int, *, hidden: int = 1024, beta: float = 0.5, eps: float = 1.0):
+    def __init__(self, feature_dim: int, action_dim: int, *, hidden: int = 1024, objective: str = "code",
+                 icm_scale: float = 0.2, loss_scale: float = 0.2, beta: float = 0.5, eps: float = 1.0):
         super().__init__()
+        if objective not in OBJECTIVES:
+            raise ValueError(f"unknown objective {objective!r}; allowed: {', '.join(OBJECTIVES)}")
         if not 0.0 <= beta <= 1.0:
             raise ValueError(f"beta must be in [0, 1], got {beta}")
         self.forward_model = _mlp(feature_dim + action_dim, hidden, feature_dim)
         self.inverse_model = _mlp(2 * feature_dim, hidden, action_dim)
+        self.apply(orthogonal_init)
+        self.objective = objective
+        self.icm_scale, self.loss_scale = float(icm_scale), float(loss_scale)
         self.beta, self.eps = float(beta), float(eps)
 
     @property
@@ -92,32 +110,44 @@ class ICMLoss(LossModule):
         pass
 
     def dynamics_errors(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """Per-sample forward and inverse errors ``L_F``, ``L_I``, each [B]."""
+        """Per-sample forward and inverse errors [B] (fp32): L2 norms (``"code"``) or mean squares (``"paper"``)."""
         k = self.tensor_keys
         h = tensordict.get(k.features)
         h_next = tensordict.get(k.next_features).detach()
         action = tensordict.get(k.action)
-        pred_next = self.forward_model(torch.cat([h, action], dim=-1))
-        pred_action = torch.tanh(self.inverse_model(torch.cat([h, h_next], dim=-1)))
-        return (pred_next - h_next).square().mean(-1), (pred_action - action).square().mean(-1)
+        pred_next = self.forward_model(torch.cat([h, action.to(h.dtype)], dim=-1)).float()
+        pred_action = torch.tanh(self.inverse_model(torch.cat([h, h_next.to(h.dtype)], dim=-1)).float())
+        d_next, d_action = pred_next - h_next.float(), pred_action - action.float()
+        if self.objective == "code":
+            return torch.linalg.vector_norm(d_next, dim=-1), torch.linalg.vector_norm(d_action, dim=-1)
+        return d_next.square().mean(-1), d_action.square().mean(-1)
 
-    def _dynamics(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        l_f, l_i = self.dynamics_errors(tensordict)
-        return l_f, l_i, self.beta * l_f + (1.0 - self.beta) * l_i
+    def dynamics_loss(self, l_f: torch.Tensor, l_i: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The ``loss_forward`` and ``loss_inverse`` terms of the objective, from the per-sample errors."""
+        if self.objective == "code":
+            scale = self.loss_scale * self.icm_scale
+            return {"loss_forward": scale * l_f.mean(), "loss_inverse": scale * l_i.mean()}
+        return {"loss_forward": self.beta * l_f.mean(), "loss_inverse": (1.0 - self.beta) * l_i.mean()}
+
+    def dynamics_reward(self, l_f: torch.Tensor, l_i: torch.Tensor) -> torch.Tensor:
+        """The dynamics term of the reward [B]."""
+        if self.objective == "code":
+            return self.icm_scale * torch.log(l_f + 1.0)
+        return torch.log(self.beta * l_f + (1.0 - self.beta) * l_i + self.eps)
 
     def _write_reward(self, tensordict: TensorDictBase, reward: torch.Tensor) -> torch.Tensor:
         reward = reward.detach().unsqueeze(-1)
         tensordict.set(self.tensor_keys.intrinsic_reward, reward)
         return reward
 
+    @torch.no_grad()
+    def intrinsic_reward(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """The reward [B, 1] with the current weights, written at ``intrinsic_reward``."""
+        return self._write_reward(tensordict, self.dynamics_reward(*self.dynamics_errors(tensordict)))
+
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        l_f, l_i, l_d = self._dynamics(tensordict)
-        reward = self._write_reward(tensordict, torch.log(l_d + self.eps))
-        return TensorDict({
-            "loss_forward": self.beta * l_f.mean(),
-            "loss_inverse": (1.0 - self.beta) * l_i.mean(),
-            "forward_error": l_f.mean().detach(),
-            "inverse_error": l_i.mean().detach(),
-            "intrinsic_reward": reward.mean(),
-        }, batch_size=[])
+        l_f, l_i = self.dynamics_errors(tensordict)
+        reward = self._write_reward(tensordict, self.dynamics_reward(l_f, l_i))
+        return TensorDict({**self.dynamics_loss(l_f, l_i), "forward_error": l_f.mean().detach(),
+                           "inverse_error": l_i.mean().detach(), "intrinsic_reward": reward.mean()}, batch_size=[])

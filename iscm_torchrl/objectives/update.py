@@ -1,62 +1,80 @@
-"""One agent update: a curiosity loss stacked with TorchRL's DDPGLoss, RAdam and SoftUpdate.
+"""One agent update: a curiosity loss, then TorchRL's DDPG losses, each with its own RAdam step.
 
 :class:`CuriosityDDPG` runs, on a batch sampled from the replay buffer (already n-step: its
-``next`` is n steps ahead and ``steps_to_next_obs`` says n, as ``MultiStepTransform`` makes it):
+``next`` is n steps ahead and ``steps_to_next_obs`` says n, as ``MultiStepTransform`` makes it),
+what the paper's code (``agent/icm.py``, ``agent/ddpg.py`` of xf-zhao/ISCM) runs:
 
 1. random-shift augmentation of ``pixels`` and ``("next", "pixels")`` (independent shifts);
-2. features: ``h = phi(pixels)`` with gradient, ``h' = phi(next pixels)`` without;
-3. the curiosity loss (``ICMLoss`` / ``ISCMLoss``; pre-training only), which writes
+2. features ``h = phi(pixels)`` (with gradient where the encoder trains) and ``h' = phi(next pixels)``
+   (without);
+3. pre-training: the curiosity loss (``ICMLoss`` / ``ISCMLoss``) and one step of the encoder's and
+   the curiosity models' optimizers; then the intrinsic reward with the stepped models, written at
    ``("next", "intrinsic_reward")``;
-4. ``DDPGLoss.loss_value`` and ``loss_actor``, the reward key set to ``intrinsic_reward`` in
-   pre-training and ``reward`` in fine-tuning, TD(0) targets with ``gamma ** steps_to_next_obs``;
-5. one RAdam step on the sum of the losses, then ``SoftUpdate`` of the target critic (tau 0.01).
+4. the critic: ``TwinQDDPGLoss.loss_value`` on detached features, the reward key
+   ``intrinsic_reward`` (pre-training) or ``reward`` (fine-tuning), TD(0) targets
+   ``r + gamma ** steps_to_next_obs * min(Q1', Q2')`` from the target critic at a smoothed next
+   action of the online actor; one step of the critic's optimizer;
+5. the actor: ``loss_actor``, ``-min(Q1, Q2)`` of the stepped critic at a smoothed action, on
+   detached features; one step of the actor's optimizer;
+6. ``SoftUpdate`` of the target critic (tau 0.01).
 
-Gradient flow, as in the reference code: the encoder is trained by the critic loss and the
-curiosity loss (one encoder pass shared by both, see
-:class:`~iscm_torchrl.networks.SharedEncoder`); the actor reads detached features, so the actor
-loss trains the actor only. The target critic reads the online encoder's features of the next
-observation (DrQ); the next action comes from the online actor (no target actor). In fine-tuning
-the encoder is frozen (no gradient, not in the optimizer) and there is no curiosity loss.
+What trains the encoder is ``encoder_loss``: ``"curiosity"`` (pre-training's default, the
+reference), ``"critic"`` (URLB's DDPG: the critic loss, through ``h``), or ``"none"`` (frozen:
+fine-tuning's default, DDPG from scratch of the reference included). The actor never does.
 
-The twin critic reports min(Q1, Q2) (see :class:`~iscm_torchrl.networks.TwinCritic`): the TD
-target and the actor use the clipped double-Q value, as the reference code does.
+``precision="bf16"`` runs the forward passes under ``torch.autocast`` (bfloat16 matrix products and
+convolutions where the CPU has them); weights, optimizer state, targets, rewards and losses stay fp32.
 """
 
 from __future__ import annotations
 
-from itertools import chain
+import contextlib
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
-from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
+from torchrl.objectives import SoftUpdate, ValueEstimators
 
-from iscm_torchrl.networks import AgentModules, RandomShift
+from iscm_torchrl.networks import AgentModules, RandomShift, SmoothingNoise
 
 from .icm import ICMLoss
+from .iscm import sound_label
+from .twin_q_ddpg import TwinQDDPGLoss
 
-__all__ = ["CuriosityDDPG", "STAGES"]
+__all__ = ["CuriosityDDPG", "STAGES", "ENCODER_LOSSES", "PRECISIONS", "SATURATION"]
 
 STAGES = ("pretrain", "finetune")
+ENCODER_LOSSES = ("curiosity", "critic", "none")
+PRECISIONS = ("fp32", "bf16")
+SATURATION = 0.95  # an action component within 0.05 of a bound counts as saturated
 
 
 class CuriosityDDPG(nn.Module):
     """The update step of the ICM / ISCM / DDPG agents.
 
     Args:
-        modules: encoder, actor and value network (:func:`~iscm_torchrl.networks.make_agent_modules`).
+        modules: encoder, actor and critic (:func:`~iscm_torchrl.networks.make_agent_modules`).
         curiosity: the curiosity loss for pre-training (``None`` in fine-tuning).
-        stage: ``"pretrain"`` (intrinsic reward, curiosity, encoder trained) or ``"finetune"``
-            (extrinsic reward, encoder frozen).
+        stage: ``"pretrain"`` (intrinsic reward, curiosity) or ``"finetune"`` (extrinsic reward).
+        encoder_loss: what trains the encoder (see the module docstring); default ``"curiosity"``
+            in pre-training, ``"none"`` in fine-tuning.
         gamma: discount per env step.
         tau: soft-update rate of the target critic.
-        lr: RAdam learning rate for every network (the paper's text says 1e-3, its code 1e-4).
+        lr: RAdam learning rate of every network (the reference code's 1e-4; its paper says 1e-3).
         augment: random-shift augmentation (pad 4).
-        seed: seed of the augmentation's shifts.
+        smoothing_std, smoothing_clip: noise on the actions of the TD target and the actor loss.
+        target_critic: a critic whose weights the target critic starts from (default: the online
+            critic's). The reference's fine-tuning starts it from the fresh critic, before the
+            pre-trained trunk is copied in.
+        precision: ``"fp32"`` or ``"bf16"`` (autocast of the forward passes).
+        seed: seed of the update's generator (the shifts and the smoothing noise; checkpointed).
     """
 
     def __init__(self, modules: AgentModules, curiosity: ICMLoss | None = None, *, stage: str = "pretrain",
-                 gamma: float = 0.99, tau: float = 0.01, lr: float = 1e-4, augment: bool = True, seed: int = 0):
+                 encoder_loss: str | None = None, gamma: float = 0.99, tau: float = 0.01, lr: float = 1e-4,
+                 augment: bool = True, smoothing_std: float = 0.2, smoothing_clip: float = 0.3,
+                 target_critic: TensorDictModule | None = None, precision: str = "fp32", seed: int = 0):
         super().__init__()
         if stage not in STAGES:
             raise ValueError(f"unknown stage {stage!r}; allowed: {', '.join(STAGES)}")
@@ -64,60 +82,103 @@ class CuriosityDDPG(nn.Module):
             raise ValueError("pre-training needs a curiosity loss (ICMLoss or ISCMLoss): its reward is the only one")
         if stage == "finetune" and curiosity is not None:
             raise ValueError("fine-tuning uses the extrinsic reward and no curiosity loss; pass curiosity=None")
-        self.stage = stage
+        encoder_loss = encoder_loss or ("curiosity" if stage == "pretrain" else "none")
+        if encoder_loss not in ENCODER_LOSSES or (encoder_loss == "curiosity" and curiosity is None):
+            allowed = ENCODER_LOSSES if curiosity is not None else ENCODER_LOSSES[1:]
+            raise ValueError(f"encoder_loss {encoder_loss!r} is not possible at stage {stage}; "
+                             f"allowed: {', '.join(allowed)}")
+        if precision not in PRECISIONS:
+            raise ValueError(f"unknown precision {precision!r}; allowed: {', '.join(PRECISIONS)}")
+        self.stage, self.encoder_loss, self.precision = stage, encoder_loss, precision
         self.modules = modules
         self.encoder = modules.encoder
-        if stage == "finetune":
-            self.encoder.requires_grad_(False)
+        self.encoder.requires_grad_(encoder_loss != "none")
         self.curiosity = curiosity
-        self.ddpg = DDPGLoss(modules.actor, modules.value, delay_actor=False, delay_value=True)
+        device = next(modules.actor.parameters()).device
+        self.generator = torch.Generator(device=device).manual_seed(seed)  # shifts and smoothing noise
+        smoothing = SmoothingNoise(smoothing_std, smoothing_clip, generator=self.generator)
+        noisy_actor = TensorDictSequential(modules.actor, TensorDictModule(smoothing, ["action"], ["action"]))
+        self.ddpg = TwinQDDPGLoss(noisy_actor, modules.critic, delay_actor=False, delay_value=True,
+                                  grad_keys=["features"] if encoder_loss == "critic" else ())
         self.ddpg.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.ddpg.set_keys(reward="intrinsic_reward" if stage == "pretrain" else "reward")
+        if target_critic is not None:
+            self.ddpg.target_value_network_params.data.update_(TensorDict.from_module(target_critic).data)
         self.target_updater = SoftUpdate(self.ddpg, tau=tau)
-        params, seen = [], set()
-        for p in chain(self.ddpg.parameters(), curiosity.parameters() if curiosity is not None else ()):
-            if p.requires_grad and id(p) not in seen:
-                seen.add(id(p))
-                params.append(p)
-        self.optimizer = torch.optim.RAdam(params, lr=lr)
+        groups = {"encoder": self.encoder, "curiosity": curiosity, "critic": modules.critic, "actor": modules.actor}
+        self.optimizers = {name: torch.optim.RAdam(params, lr=lr, foreach=True) for name, m in groups.items()
+                           if m is not None and (params := [p for p in m.parameters() if p.requires_grad])}
         self.shift = RandomShift(4) if augment else None
-        self.generator = torch.Generator().manual_seed(seed)  # the augmentation's shifts (checkpointed)
 
-    def _augment(self, pixels: torch.Tensor) -> torch.Tensor:
-        if self.shift is None:
-            return pixels
-        if self.generator.device != pixels.device:
-            self.generator = torch.Generator(device=pixels.device).manual_seed(int(self.generator.initial_seed()))
-        return self.shift(pixels, self.generator)
+    def _autocast(self):
+        if self.precision == "bf16":
+            return torch.autocast(self.generator.device.type, dtype=torch.bfloat16)
+        return contextlib.nullcontext()
 
-    def losses(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
-        """Steps 1-4 on ``batch`` [B]: the ``loss_*`` tensors (with their graphs) and metrics."""
+    def _step(self, loss: torch.Tensor, *names: str) -> None:
+        """Backward ``loss`` and step the optimizers ``names`` (those that exist)."""
+        optimizers = [self.optimizers[n] for n in names if n in self.optimizers]
+        for opt in optimizers:
+            opt.zero_grad(set_to_none=True)
+        loss.backward()
+        for opt in optimizers:
+            opt.step()
+
+    def encode(self, batch: TensorDictBase) -> TensorDictBase:
+        """Steps 1-2 on ``batch`` [B]: a shallow copy with the augmented pixels and both features."""
         td = batch.clone(False)  # new entries and the augmented pixels go here, not into the buffer
-        td.set("pixels", self._augment(td.get("pixels")))
-        td.set(("next", "pixels"), self._augment(td.get(("next", "pixels"))))
-        encoder = self.encoder.encoder
-        with torch.no_grad():
-            td.set(("next", "features"), encoder(td.get(("next", "pixels"))))
-        features = encoder(td.get("pixels"))
-        td.set("features", features)
-
-        out: dict[str, torch.Tensor] = {}
-        if self.curiosity is not None:
-            out.update(self.curiosity(td).items())  # writes ("next", "intrinsic_reward")
-        self.encoder.provide(td.get("pixels"), features)
-        try:
-            out["loss_value"], _ = self.ddpg.loss_value(td)
-            out["loss_actor"], _ = self.ddpg.loss_actor(td)
-        finally:
-            self.encoder.clear()
-        return out
+        for key in ("pixels", ("next", "pixels")):
+            if self.shift is not None:
+                td.set(key, self.shift(td.get(key), self.generator))
+        encoder = self.encoder.module
+        with self._autocast():
+            with torch.no_grad():
+                td.set(("next", "features"), encoder(td.get(("next", "pixels"))))
+            with torch.set_grad_enabled(self.encoder_loss != "none"):
+                td.set("features", encoder(td.get("pixels")))
+        return td
 
     def forward(self, batch: TensorDictBase) -> TensorDict:
-        """One update on ``batch`` [B] (step 5 included); returns the losses and metrics, detached."""
-        out = self.losses(batch)
-        total = sum(v for k, v in out.items() if k.startswith("loss_"))
-        self.optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        self.optimizer.step()
+        """One update on ``batch`` [B]; returns its losses and diagnostics (detached scalars)."""
+        td = self.encode(batch)
+        out: dict[str, torch.Tensor] = {}
+        if self.curiosity is not None:
+            if self.encoder_loss != "curiosity":
+                td.set("features", td.get("features").detach())
+            with self._autocast():
+                out.update(self.curiosity(td).items())
+            self._step(sum(v for k, v in out.items() if k.startswith("loss_")), "encoder", "curiosity")
+            with self._autocast():
+                reward = self.curiosity.intrinsic_reward(td)  # with the stepped models, as the reference
+            out["intrinsic_reward"] = reward.mean()
+            out.update(self._reward_by_sound(td, reward))
+        with self._autocast():
+            out["loss_value"], value = self.ddpg.loss_value(td)
+        self._step(out["loss_value"], "critic", *(("encoder",) if self.encoder_loss == "critic" else ()))
+        with self._autocast():
+            out["loss_actor"], _ = self.ddpg.loss_actor(td)
+        self._step(out["loss_actor"], "actor")
         self.target_updater.step()
-        return TensorDict({k: v.detach() for k, v in out.items()}, batch_size=[])
+        with torch.no_grad(), self._autocast():
+            action = self.modules.actor.module(td.get("features").detach()).float()
+        out["q_value"] = value["pred_value"].mean()
+        out["action_saturation"] = (action.abs() > SATURATION).float().mean()
+        return TensorDict({k: v.detach().float() for k, v in out.items()}, batch_size=[])
+
+    @staticmethod
+    def _reward_by_sound(td: TensorDictBase, reward: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Mean intrinsic reward on the samples with and without sound (NaN where there are none)."""
+        if "spectrogram" not in td.keys():
+            return {}
+        sound = sound_label(td.get("spectrogram")).bool()
+        reward = reward.squeeze(-1)
+        nan = reward.new_tensor(float("nan"))
+        return {"intrinsic_reward_sound": reward[sound].mean() if sound.any() else nan,
+                "intrinsic_reward_silent": reward[~sound].mean() if (~sound).any() else nan}
+
+    def optimizer_state_dict(self) -> dict:
+        return {name: opt.state_dict() for name, opt in self.optimizers.items()}
+
+    def load_optimizer_state_dict(self, state: dict) -> None:
+        for name, opt in self.optimizers.items():
+            opt.load_state_dict(state[name])

@@ -1,10 +1,12 @@
 # ISCM with the sound-event discriminator (the paper's main agent).
+defaults:
+  - icm
+  - _self_
 name: iscm
 curiosity: iscm
 mode: discriminator
-alpha: 0.2     # crossmodal weight in the encoder objective
-beta: 0.5      # forward-loss weight in L_D
-lam: 0.8       # crossmodal weight in the reward
-omega: 100.0   # weight of sound samples
-eps: 1.0
-batch_mean_crossmodal: false   # true: the reference code's batch-mean crossmodal reward
+crossmodal_scale: 0.8          # code: crossmodal loss and reward scale
+omega: 100.0                   # weight of the sound class
+alpha: 0.2                     # paper: crossmodal weight in the encoder objective
+lam: 0.8                       # paper: crossmodal weight in the reward
+batch_mean_crossmodal: false   # paper: the batch mean of L_C in the reward (code: always)

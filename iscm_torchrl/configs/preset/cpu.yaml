@@ -1,12 +1,12 @@
-# A reduced-scale study on 2 CPU cores: one pre-train plus two fine-tunes in about an hour
-# (lite encoder, the reference's 1024-wide MLPs, batch 128, one update every 2 frames).
+# A reduced-scale study on 2 CPU cores (lite encoder, the reference's 1024-wide MLPs, batch 128,
+# one update every 2 frames interleaved with acting).
 name: cpu
 encoder: lite
 hidden: 1024
 pretrain_frames: 20000
 finetune_frames: 10000
 init_random_frames: 1000
-frames_per_batch: 200
+frames_per_batch: 2        # act 2 frames, then update once (the reference)
 update_every: 2
 batch_size: 128
 buffer_size: 20000
@@ -15,5 +15,7 @@ gamma: 0.99
 tau: 0.01
 lr: 1.0e-4
 eval_every: 2000
+log_every: 200            # frames between log lines of the update metrics
 eval_episodes: 5
 checkpoint_every: 2000
+precision: bf16           # bf16 autocast where the CPU or GPU has it, else fp32 | fp32

@@ -5,7 +5,7 @@ hidden: 1024
 pretrain_frames: 200000
 finetune_frames: 30000
 init_random_frames: 4000
-frames_per_batch: 1000
+frames_per_batch: 2
 update_every: 2
 batch_size: 256
 buffer_size: 100000
@@ -14,5 +14,7 @@ gamma: 0.99
 tau: 0.01
 lr: 1.0e-4
 eval_every: 10000
+log_every: 1000
 eval_episodes: 10
 checkpoint_every: 10000
+precision: bf16           # bf16 autocast where the CPU or GPU has it, else fp32 | fp32

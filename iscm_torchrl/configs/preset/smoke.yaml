@@ -5,7 +5,7 @@ hidden: 64
 pretrain_frames: 300
 finetune_frames: 200
 init_random_frames: 100
-frames_per_batch: 50
+frames_per_batch: 2
 update_every: 2          # one update every this many frames
 batch_size: 32
 buffer_size: 2000
@@ -14,5 +14,7 @@ gamma: 0.99
 tau: 0.01
 lr: 1.0e-4
 eval_every: 200          # frames
+log_every: 50
 eval_episodes: 1
 checkpoint_every: 100    # frames
+precision: bf16           # bf16 autocast where the CPU or GPU has it, else fp32 | fp32
