@@ -80,8 +80,9 @@ def build_curiosity(cfg: DictConfig, feature_dim: int, action_dim: int):
 def load_pretrained(modules, state: dict, init: str) -> None:
     """Fine-tuning's start from a pre-training checkpoint's ``modules`` ``state``, as the reference's
     ``init_from``: ``full`` copies the encoder, the actor and the critic's trunk (the Q heads keep
-    their fresh init); ``pr`` copies the encoder and re-initialises the critic (``snapshot_rerandom``),
-    so that it differs from the fresh target critic as there."""
+    their fresh init); ``pr`` copies the encoder and re-initialises the actor and the critic, in that
+    order (``snapshot_rerandom: [actor, critic]``), so that the critic differs from the fresh target
+    critic, as there."""
     from iscm_torchrl.networks import orthogonal_init
 
     modules.encoder.load_state_dict(state["encoder"])
@@ -90,6 +91,7 @@ def load_pretrained(modules, state: dict, init: str) -> None:
         trunk = {k.removeprefix("module.trunk."): v for k, v in state["critic"].items() if k.startswith("module.trunk.")}
         modules.critic.module.trunk.load_state_dict(trunk)
     else:
+        modules.actor.apply(orthogonal_init)
         modules.critic.apply(orthogonal_init)
 
 

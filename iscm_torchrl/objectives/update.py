@@ -102,9 +102,12 @@ class CuriosityDDPG(nn.Module):
                                   grad_keys=["features"] if encoder_loss == "critic" else ())
         self.ddpg.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.ddpg.set_keys(reward="intrinsic_reward" if stage == "pretrain" else "reward")
+        self.target_updater = SoftUpdate(self.ddpg, tau=tau)  # (it copies the online critic into the target)
         if target_critic is not None:
-            self.ddpg.target_value_network_params.data.update_(TensorDict.from_module(target_critic).data)
-        self.target_updater = SoftUpdate(self.ddpg, tau=tau)
+            source = TensorDict.from_module(target_critic)
+            with torch.no_grad():
+                for key, value in self.ddpg.target_value_network_params.items(True, True):
+                    value.copy_(source.get(key))
         groups = {"encoder": self.encoder, "curiosity": curiosity, "critic": modules.critic, "actor": modules.actor}
         self.optimizers = {name: torch.optim.RAdam(params, lr=lr, foreach=True) for name, m in groups.items()
                            if m is not None and (params := [p for p in m.parameters() if p.requires_grad])}
