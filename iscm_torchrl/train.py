@@ -79,18 +79,17 @@ def build_curiosity(cfg: DictConfig, feature_dim: int, action_dim: int):
 
 def load_pretrained(modules, state: dict, init: str) -> None:
     """Fine-tuning's start from a pre-training checkpoint's ``modules`` ``state``, as the reference's
-    ``init_from``: ``full`` copies the encoder, the actor and the critic's trunk (the Q heads keep
-    their fresh init); ``pr`` copies the encoder and re-initialises the actor and the critic, in that
-    order (``snapshot_rerandom: [actor, critic]``), so that the critic differs from the fresh target
-    critic, as there."""
+    ``init_from``: copy the encoder, the actor and the critic's trunk (the Q heads keep their fresh
+    init); ``pr`` then re-initialises the actor and the critic, in that order (``snapshot_rerandom:
+    [actor, critic]``; the orthogonal init leaves the LayerNorms as copied), so that the critic also
+    differs from the fresh target critic, as there."""
     from iscm_torchrl.networks import orthogonal_init
 
     modules.encoder.load_state_dict(state["encoder"])
-    if init == "full":
-        modules.actor.load_state_dict(state["actor"])
-        trunk = {k.removeprefix("module.trunk."): v for k, v in state["critic"].items() if k.startswith("module.trunk.")}
-        modules.critic.module.trunk.load_state_dict(trunk)
-    else:
+    modules.actor.load_state_dict(state["actor"])
+    trunk = {k.removeprefix("module.trunk."): v for k, v in state["critic"].items() if k.startswith("module.trunk.")}
+    modules.critic.module.trunk.load_state_dict(trunk)
+    if init == "pr":
         modules.actor.apply(orthogonal_init)
         modules.critic.apply(orthogonal_init)
 
