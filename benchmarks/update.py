@@ -1,16 +1,19 @@
-"""Updates per second of ICM+DDPG and ISCM+DDPG: our TorchRL composition against plain PyTorch.
+"""Updates per second of the ISCM and ICM agents: the reference in plain PyTorch against ours.
 
-Usage: ``python benchmarks/update.py [--batch 256] [--updates 6] [--encoder lite] [--device cpu]
-[--compile]`` (on a GPU: ``--encoder paper --batch 1024 --device cuda --compile``).
+Usage: ``python benchmarks/update.py [--batch 128] [--updates 6] [--encoder lite] [--hidden 1024]
+[--repeats 3] [--device cpu]``; the defaults are the cpu preset's networks and batch.
 
-Both sides use the same ``nn.Module`` networks (:mod:`iscm_torchrl.networks`, the curiosity
-models) and the same losses; the plain side (below, no TorchRL and no TensorDict) writes the
-update by hand: augment, encode once with gradient, curiosity losses and reward, TD(0) target
-from the online encoder's next features and the target critic, critic and actor losses (critic
-parameters detached in the actor loss), one RAdam step on the sum, soft update. Prints a table;
-the target is a ratio of at least 0.9 (TorchRL's composition costing under 10%). ``--compile``
-adds rows where both sides' networks are wrapped by ``torch.compile`` (the update's Python stays
-eager on both sides, so the ratio still compares the compositions).
+Rows per agent, all from one run, interleaved so that each sees the same machine state:
+
+- ``plain PyTorch fp32``: the paper code's update written by hand (``reference_update.py``: the
+  reference's float ``grid_sample`` augmentation, ``/ 255 - 0.5``, one RAdam per network, NCHW);
+- ``TorchRL fp32``: :class:`~iscm_torchrl.objectives.CuriosityDDPG` in fp32 (our composition:
+  TensorDict losses, DDPGLoss, SoftUpdate; the uint8 shift, the folded pixel scaling,
+  channels-last convolutions, foreach RAdam), the same semantics (``tests/test_parity.py``);
+- ``cpu preset``: the trainer's settings (``preset.precision``, bf16 autocast where the CPU has it).
+
+The last column is each row's speed over the plain fp32 update. Targets: ``cpu preset`` at 2x or
+more; ``TorchRL fp32`` at 0.9x or more (the composition costs under 10%).
 """
 
 from __future__ import annotations
@@ -20,13 +23,16 @@ import copy
 import time
 
 import torch
+from omegaconf import OmegaConf
 from tensordict import TensorDict
-from torch.func import functional_call
 
-from iscm_torchrl.networks import RandomShift, make_agent_modules
+from iscm_torchrl.config_check import CONFIG_DIR
+from iscm_torchrl.networks import make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss
+from iscm_torchrl.train import resolve_precision
 
 from _report import print_table
+from reference_update import ReferenceUpdate
 
 A = 4
 
@@ -34,121 +40,70 @@ A = 4
 def make_batch(b: int, seed: int = 0, device: str = "cpu") -> TensorDict:
     g = torch.Generator().manual_seed(seed)
     px = lambda: torch.randint(0, 256, (b, 9, 84, 84), generator=g, dtype=torch.uint8)  # noqa: E731
-    return TensorDict({"pixels": px(), "action": torch.rand(b, A, generator=g) * 2 - 1,
-                       "sound_event": torch.rand(b, 3, generator=g) < 0.3,
+    spectrogram = -torch.ones(b, 3, 32, 32)
+    spectrogram[: b // 3, :, :8, :8] = torch.rand(b // 3, 3, 8, 8, generator=g)
+    return TensorDict({"pixels": px(), "action": torch.rand(b, A, generator=g) * 2 - 1, "spectrogram": spectrogram,
                        ("next", "pixels"): px(), ("next", "reward"): torch.randn(b, 1, generator=g),
                        ("next", "done"): torch.zeros(b, 1, dtype=torch.bool),
                        ("next", "terminated"): torch.zeros(b, 1, dtype=torch.bool),
                        "steps_to_next_obs": torch.full((b, 1), 2)}, batch_size=[b]).to(device)
 
 
-class PlainUpdate:
-    """The same update in plain PyTorch."""
-
-    def __init__(self, encoder, actor, critic, curiosity, gamma=0.99, tau=0.01, lr=1e-4):
-        self.encoder, self.actor, self.critic, self.cur = encoder, actor, critic, curiosity
-        self.critic_target = copy.deepcopy(critic).requires_grad_(False)
-        self.gamma, self.tau = gamma, tau
-        self.shift = RandomShift(4)
-        self.gen = torch.Generator(device=next(encoder.parameters()).device).manual_seed(0)
-        params = [*encoder.parameters(), *actor.parameters(), *critic.parameters(), *curiosity.parameters()]
-        self.opt = torch.optim.RAdam([p for p in params if p.requires_grad], lr=lr)
-
-    def __call__(self, batch: TensorDict) -> None:
-        obs = self.shift(batch["pixels"], self.gen)
-        next_obs = self.shift(batch["next", "pixels"], self.gen)
-        a = batch["action"]
-        with torch.no_grad():
-            h2 = self.encoder(next_obs)
-        h = self.encoder(obs)
-        cur = self.cur
-        pred_next = cur.forward_model(torch.cat([h, a], -1))
-        l_f = (pred_next - h2).square().mean(-1)
-        l_i = (torch.tanh(cur.inverse_model(torch.cat([h, h2], -1))) - a).square().mean(-1)
-        l_d = cur.beta * l_f + (1 - cur.beta) * l_i
-        if isinstance(cur, ISCMLoss):
-            y = batch["sound_event"].any(-1).float()
-            logp = torch.log_softmax(cur.crossmodal(h), -1)
-            l_c = -(cur.omega * y * logp[:, 1] + (1 - y) * logp[:, 0])
-            reward = cur.lam * torch.log(l_c + cur.eps) + (1 - cur.lam) * torch.log(l_d + cur.eps)
-            curiosity_loss = (1 - cur.alpha) * l_d.mean() + cur.alpha * l_c.mean()
-        else:
-            reward = torch.log(l_d + cur.eps)
-            curiosity_loss = l_d.mean()
-        with torch.no_grad():
-            next_q = self.critic_target(h2, self.actor(h2)).squeeze(-1)
-            not_done = 1.0 - batch["next", "terminated"].float().squeeze(-1)
-            discount = self.gamma ** batch["steps_to_next_obs"].squeeze(-1)
-            target = reward.detach() + discount * not_done * next_q
-        critic_loss = (self.critic(h, a).squeeze(-1) - target).square().mean()
-        hd = h.detach()
-        frozen = {k: v.detach() for k, v in self.critic.named_parameters()}
-        actor_loss = -functional_call(self.critic, frozen, (hd, self.actor(hd))).mean()
-        loss = critic_loss + actor_loss + curiosity_loss
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
-        with torch.no_grad():
-            torch._foreach_lerp_(list(self.critic_target.parameters()), list(self.critic.parameters()), self.tau)
+def plain_batch(td: TensorDict) -> dict[str, torch.Tensor]:
+    return {"pixels": td["pixels"], "action": td["action"], "next_pixels": td["next", "pixels"],
+            "reward": td["next", "reward"], "steps": td["steps_to_next_obs"], "spectrogram": td["spectrogram"]}
 
 
 def _rate(update, batch, n: int) -> float:
-    update(batch)  # warm-up (and compilation)
-    _sync(batch.device)
+    update(batch)  # warm-up
+    _sync(batch)
     t = time.perf_counter()
     for _ in range(n):
         update(batch)
-    _sync(batch.device)
+    _sync(batch)
     return n / (time.perf_counter() - t)
 
 
-def _sync(device: torch.device) -> None:
-    if device.type == "cuda":
+def _sync(batch) -> None:
+    if torch.cuda.is_available():
         torch.cuda.synchronize()
 
 
-def _compiled(module: torch.nn.Module) -> torch.nn.Module:
-    """``module`` with its forward compiled in place (parameters and state dict unchanged)."""
-    module.compile()
-    return module
-
-
 def main() -> None:
+    cpu = OmegaConf.load(CONFIG_DIR / "preset" / "cpu.yaml")
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--batch", type=int, default=cpu.batch_size)
     parser.add_argument("--updates", type=int, default=6)
-    parser.add_argument("--encoder", default="lite", choices=["lite", "paper"])
-    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--encoder", default=cpu.encoder, choices=["lite", "paper"])
+    parser.add_argument("--hidden", type=int, default=cpu.hidden)
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    parser.add_argument("--compile", action="store_true", help="add rows with torch.compile'd networks")
     args = parser.parse_args()
     batch = make_batch(args.batch, device=args.device)
+    preset_precision = resolve_precision(cpu.precision, args.device)
     rows = []
-    for compiled in (False, True) if args.compile else (False,):
-        for name in ("ICM+DDPG", "ISCM+DDPG"):
-            torch.manual_seed(0)
-            modules = make_agent_modules(A, args.encoder)
-            cls = ISCMLoss if name.startswith("ISCM") else ICMLoss
-            curiosity = cls(modules.feature_dim, A)
-            for m in (modules.encoder, modules.actor, modules.value, curiosity):
-                m.to(args.device)
-            plain_modules = copy.deepcopy((modules, curiosity))
-            m, c = plain_modules
-            nets = [modules.encoder.encoder, modules.actor.module, modules.value[1].module,
-                    m.encoder.encoder, m.actor.module, m.value[1].module]
-            if compiled:
-                for net in nets:
-                    _compiled(net)
-            ours = CuriosityDDPG(modules, curiosity)
-            plain = PlainUpdate(m.encoder.encoder, m.actor.module, m.value[1].module, c)
-            r_ours, r_plain = [], []
-            for _ in range(args.repeats):  # interleaved, so both see the same machine state
-                r_plain.append(_rate(plain, batch, args.updates))
-                r_ours.append(_rate(ours, batch, args.updates))
-            rows.append((name + (", compiled" if compiled else ""), max(r_ours), max(r_plain)))
-    print_table(f"encoder {args.encoder}, batch {args.batch}, device {args.device}",
-                ["update", "TorchRL (updates/s)", "plain PyTorch (updates/s)", "ratio"],
-                [[name, f"{o:.2f}", f"{p:.2f}", f"{o / p:.2f}"] for name, o, p in rows])
+    for agent, cls in (("ISCM", ISCMLoss), ("ICM", ICMLoss)):
+        torch.manual_seed(0)
+        modules = make_agent_modules(A, args.encoder, hidden=args.hidden)
+        curiosity = cls(modules.feature_dim, A, hidden=args.hidden)
+        for m in (modules.encoder, modules.actor, modules.critic, curiosity):
+            m.to(args.device)
+        plain = ReferenceUpdate(modules.encoder.module, modules.actor.module, modules.critic.module, curiosity)
+        updates = {"plain PyTorch fp32": (plain, plain_batch(batch))}
+        for name, precision in (("TorchRL fp32", "fp32"), (f"cpu preset ({preset_precision})", preset_precision)):
+            ours = CuriosityDDPG(*copy.deepcopy((modules, curiosity)), precision=precision)
+            updates[name] = (ours, batch)
+        rates = {name: [] for name in updates}
+        for _ in range(args.repeats):
+            for name, (update, data) in updates.items():
+                rates[name].append(_rate(update, data, args.updates))
+        base = max(rates["plain PyTorch fp32"])
+        for name, r in rates.items():
+            rows.append([f"{name}, {agent}+DDPG",
+                         f"{max(r):.2f}", f"{1000 / max(r):.0f}", f"{max(r) / base:.2f}x"])
+    print_table(f"encoder {args.encoder}, hidden {args.hidden}, batch {args.batch}, device {args.device}, "
+                f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.updates} updates",
+                ["update", "updates/s", "ms/update", "vs plain fp32"], rows)
 
 
 if __name__ == "__main__":

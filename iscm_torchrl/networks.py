@@ -56,6 +56,7 @@ class Encoder(nn.Module):
 
     Computes ``convnet(pixels / 255 - 0.5)``; the scaling is folded into the first convolution
     (weights / 255, bias - 0.5 * sum of weights), so the pixels enter as exact integers, also in bf16.
+    Weights and activations are kept channels-last; the features keep the (C, H, W) order.
     """
 
     def __init__(self, size: str = "lite", in_channels: int = 9, image_size: int = 84, channels: int = 32):
@@ -69,12 +70,15 @@ class Encoder(nn.Module):
         self.convnet = nn.Sequential(*layers)
         self.out_dim = channels * hw * hw
         self.apply(orthogonal_init)
+        self.to(memory_format=torch.channels_last)  # oneDNN's fast layout: 2x here in fp32 and bf16
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         first = self.convnet[0]
         weight = first.weight / 255.0
         bias = first.bias - 0.5 * first.weight.sum((1, 2, 3))
-        x = pixels.reshape(-1, *pixels.shape[-3:]).to(weight.dtype)
+        device = pixels.device.type
+        dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else weight.dtype
+        x = pixels.reshape(-1, *pixels.shape[-3:]).to(dtype, memory_format=torch.channels_last)  # one cast
         h = self.convnet[1:](F.conv2d(x, weight, bias, first.stride))
         return h.flatten(1).reshape(*pixels.shape[:-3], -1)
 
