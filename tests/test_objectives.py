@@ -1,37 +1,40 @@
-"""ICM / ISCM losses and their update with DDPGLoss, on synthetic tensordicts."""
+"""ICM / ISCM losses, the twin-Q DDPG loss and their update, on synthetic tensordicts; every formula
+checked against a hand computation of the form the docstrings state (the paper code's by default)."""
 
 import copy
 import math
 
 import pytest
 import torch
+from scipy import stats
 from tensordict import TensorDict
+from torch.nn import functional as F
 
-from iscm_torchrl.networks import Encoder, RandomShift, exploration_noise, make_agent_modules
-from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss
+from iscm_torchrl.networks import Encoder, RandomShift, SmoothingNoise, exploration_noise, make_agent_modules
+from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss, sound_label
 
 A, F_SMALL, B = 4, 8, 6
 
 
-def feature_batch(b=B, f=F_SMALL, events=None, seed=0):
+def feature_batch(b=B, f=F_SMALL, seed=0, sound=(0, 2)):
     g = torch.Generator().manual_seed(seed)
-    td = TensorDict({"features": torch.randn(b, f, generator=g), "action": torch.rand(b, A, generator=g) * 2 - 1,
-                     ("next", "features"): torch.randn(b, f, generator=g),
-                     "spectrogram": torch.rand(b, 3, 32, 32, generator=g) * 2 - 1}, batch_size=[b])
-    td["sound_event"] = events if events is not None else torch.rand(b, 3, generator=g) < 0.4
-    return td
+    spectrogram = -torch.ones(b, 3, 32, 32)
+    for i in sound:
+        spectrogram[i, 1, 3:5, 7] = 0.5  # two values above -0.99: sound
+    return TensorDict({"features": torch.randn(b, f, generator=g), "action": torch.rand(b, A, generator=g) * 2 - 1,
+                       ("next", "features"): torch.randn(b, f, generator=g), "spectrogram": spectrogram},
+                      batch_size=[b])
 
 
 def pixel_batch(b=B, seed=0):
     g = torch.Generator().manual_seed(seed)
     px = lambda: torch.randint(0, 256, (b, 9, 84, 84), generator=g, dtype=torch.uint8)  # noqa: E731
-    return TensorDict({"pixels": px(), "action": torch.rand(b, A, generator=g) * 2 - 1,
-                       "sound_event": torch.rand(b, 3, generator=g) < 0.4,
-                       "spectrogram": torch.rand(b, 3, 32, 32, generator=g) * 2 - 1,
-                       ("next", "pixels"): px(), ("next", "reward"): torch.randn(b, 1, generator=g),
-                       ("next", "done"): torch.zeros(b, 1, dtype=torch.bool),
-                       ("next", "terminated"): torch.zeros(b, 1, dtype=torch.bool),
-                       "steps_to_next_obs": torch.full((b, 1), 2)}, batch_size=[b])
+    td = feature_batch(b, seed=seed).exclude("features", ("next", "features"))
+    td.update({"pixels": px(), ("next", "pixels"): px(), ("next", "reward"): torch.randn(b, 1, generator=g),
+               ("next", "done"): torch.zeros(b, 1, dtype=torch.bool),
+               ("next", "terminated"): torch.zeros(b, 1, dtype=torch.bool),
+               "steps_to_next_obs": torch.full((b, 1), 2)})
+    return td
 
 
 def agent(stage="pretrain", curiosity="iscm", seed=0, **kw):
@@ -46,82 +49,158 @@ def agent(stage="pretrain", curiosity="iscm", seed=0, **kw):
     return CuriosityDDPG(modules, cur, stage=stage, seed=seed, **kw)
 
 
+def _params(module):
+    return [p.detach().clone() for p in module.parameters()]
+
+
+# -- networks ---------------------------------------------------------------------------------------
 def test_encoder_feature_sizes():
-    assert Encoder("paper").out_dim == 39200
-    assert Encoder("lite").out_dim == 1568 <= 4096
+    assert Encoder("paper").out_dim == 32 * 35 * 35 == 39200
+    assert Encoder("lite").out_dim == 32 * 7 * 7 == 1568
     assert Encoder("lite")(torch.zeros(2, 9, 84, 84, dtype=torch.uint8)).shape == (2, 1568)
     with pytest.raises(ValueError, match="unknown encoder size 'huge'; allowed: paper, lite"):
         Encoder("huge")
 
 
-def test_random_shift_and_noise():
-    x = torch.arange(2 * 1 * 84 * 84, dtype=torch.float32).reshape(2, 1, 84, 84)
+def test_encoder_scales_pixels_to_minus_half_plus_half():
+    """phi(x) = convnet(x / 255 - 0.5): the folded first convolution gives the reference's features."""
+    enc = Encoder("lite")
+    x = torch.randint(0, 256, (3, 9, 84, 84), dtype=torch.uint8)
+    expect = enc.convnet(x.float() / 255.0 - 0.5).flatten(1)
+    assert torch.allclose(enc(x), expect, atol=1e-5, rtol=1e-4)
+
+
+def test_random_shift_is_a_replicate_padded_integer_crop():
+    x = torch.randint(0, 256, (64, 3, 84, 84), dtype=torch.uint8)
     y = RandomShift(4)(x, torch.Generator().manual_seed(0))
-    assert y.shape == x.shape and not torch.equal(x, y)
-    a = torch.zeros(1000, 4)
+    assert y.dtype == torch.uint8 and y.shape == x.shape
+    padded = F.pad(x.float(), (4,) * 4, mode="replicate")
+    shifts = set()
+    for i in range(64):
+        match = [(dy, dx) for dy in range(9) for dx in range(9)
+                 if torch.equal(padded[i, :, dy:dy + 84, dx:dx + 84], y[i].float())]
+        assert match, f"sample {i} is no crop of the padded image"
+        shifts.add(match[0])
+    assert len(shifts) > 30  # 81 offsets possible; 64 draws hit many of them
+
+
+def test_acting_noise_is_gaussian_std_0_2_unclipped():
+    a = torch.zeros(20000, 4)
     n = exploration_noise(a, generator=torch.Generator().manual_seed(0))
-    assert n.abs().max() <= 0.3 + 1e-6 and n.std().item() == pytest.approx(0.2 * 0.93, rel=0.1)
+    assert n.std().item() == pytest.approx(0.2, rel=0.02)
+    assert n.abs().max() > 0.6  # not clipped at 0.3 (P(|z| > 3 sigma) * 80000 ~ 200 samples)
+    assert exploration_noise(torch.full((1000, 1), 0.95)).max() <= 1.0
 
 
-def test_icm_reward_matches_hand_computation():
-    loss = ICMLoss(F_SMALL, A, hidden=16, beta=0.5, eps=1.0)
-    td = feature_batch()
-    out = loss(td)
+def test_smoothing_noise_is_clipped_at_0_3_with_a_straight_through_clamp():
+    noise = SmoothingNoise(generator=torch.Generator().manual_seed(0))
+    out = noise(torch.zeros(50000, 2))
+    k = 0.3 / 0.2  # clip in standard deviations; std of a normal clipped at +-k sigma, by scipy
+    var = (stats.norm.cdf(k) - stats.norm.cdf(-k)) - 2 * k * stats.norm.pdf(k) + 2 * k * k * stats.norm.sf(k)
+    assert out.abs().max().item() == pytest.approx(0.3, abs=1e-6)
+    assert out.std().item() == pytest.approx(0.2 * math.sqrt(var), rel=0.02)
+    a = torch.full((4, 2), 0.99, requires_grad=True)
+    y = noise(a)
+    assert y.max() <= 1 - 1e-6 + 1e-7
+    y.sum().backward()
+    assert torch.equal(a.grad, torch.ones_like(a))  # the clamp passes the gradient through
+
+
+# -- curiosity --------------------------------------------------------------------------------------
+def _icm_outputs(loss, td):
     h, a, h2 = td["features"], td["action"], td["next", "features"]
-    l_f = (loss.forward_model(torch.cat([h, a], -1)) - h2).pow(2).mean(-1)
-    l_i = (torch.tanh(loss.inverse_model(torch.cat([h, h2], -1))) - a).pow(2).mean(-1)
-    expect = torch.log(0.5 * l_f + 0.5 * l_i + 1.0)
-    assert torch.allclose(td["next", "intrinsic_reward"].squeeze(-1), expect)
-    assert out["loss_forward"].item() == pytest.approx(0.5 * l_f.mean().item(), rel=1e-5)
-    assert out["loss_inverse"].item() == pytest.approx(0.5 * l_i.mean().item(), rel=1e-5)
-    for v in out.values():
-        assert torch.isfinite(v).all()
+    d_f = loss.forward_model(torch.cat([h, a], -1)) - h2
+    d_i = torch.tanh(loss.inverse_model(torch.cat([h, h2], -1))) - a
+    return d_f, d_i
 
 
-@pytest.mark.parametrize("mode", ["discriminator", "regressor"])
-def test_iscm_reward_matches_hand_computation(mode):
-    loss = ISCMLoss(F_SMALL, A, hidden=16, mode=mode, lam=0.8, alpha=0.2).eval()  # eval: no dropout
+def test_icm_code_form_norms_loss_and_reward():
+    """Reference code: ||dF||, ||dI|| (not squared); loss 0.2 * 0.2 * (mean ||dF|| + mean ||dI||);
+    reward 0.2 * log(||dF|| + 1)."""
+    loss = ICMLoss(F_SMALL, A, hidden=16)
     td = feature_batch()
     out = loss(td)
-    l_f, l_i = loss.dynamics_errors(td)
-    l_d = 0.5 * l_f + 0.5 * l_i
-    pred = loss.crossmodal(td["features"])
-    if mode == "discriminator":
-        y = td["sound_event"].any(-1).float()
-        logp = torch.log_softmax(pred, -1)
-        l_c = -(100 * y * logp[:, 1] + (1 - y) * logp[:, 0])
-    else:
-        torch.manual_seed(5)
-        l_c = loss.crossmodal_error(td)  # the target's input noise is random: compare the formula
-    expect = 0.8 * torch.log(l_c + 1) + 0.2 * torch.log(l_d + 1)
-    if mode == "discriminator":
-        assert torch.allclose(td["next", "intrinsic_reward"].squeeze(-1), expect, atol=1e-5)
-        assert out["loss_crossmodal"].item() == pytest.approx(0.2 * l_c.mean().item(), rel=1e-5)
-    assert out["loss_forward"].item() == pytest.approx(0.8 * 0.5 * l_f.mean().item(), rel=1e-5)
-    for v in out.values():
-        assert torch.isfinite(v).all()
+    d_f, d_i = _icm_outputs(loss, td)
+    n_f, n_i = d_f.pow(2).sum(-1).sqrt(), d_i.pow(2).sum(-1).sqrt()
+    assert out["loss_forward"].item() + out["loss_inverse"].item() == pytest.approx(
+        0.04 * (n_f.mean() + n_i.mean()).item(), rel=1e-5)
+    assert torch.allclose(td["next", "intrinsic_reward"].squeeze(-1), 0.2 * torch.log(n_f + 1), rtol=1e-5)
 
 
-def test_batch_mean_crossmodal_reward_option():
+def test_icm_paper_form_mean_squares_and_log_of_l_d():
+    loss = ICMLoss(F_SMALL, A, hidden=16, objective="paper", beta=0.3)
     td = feature_batch()
-    loss = ISCMLoss(F_SMALL, A, hidden=16, batch_mean_crossmodal=True).eval()
-    loss(td)
-    l_f, l_i = loss.dynamics_errors(td)
-    l_c = loss.crossmodal_error(td)
-    expect = 0.8 * math.log(l_c.mean().item() + 1) + 0.2 * torch.log(0.5 * l_f + 0.5 * l_i + 1)
-    assert torch.allclose(td["next", "intrinsic_reward"].squeeze(-1), expect, atol=1e-5)
+    out = loss(td)
+    d_f, d_i = _icm_outputs(loss, td)
+    l_f, l_i = d_f.pow(2).mean(-1), d_i.pow(2).mean(-1)
+    assert out["loss_forward"].item() == pytest.approx(0.3 * l_f.mean().item(), rel=1e-5)
+    assert out["loss_inverse"].item() == pytest.approx(0.7 * l_i.mean().item(), rel=1e-5)
+    assert torch.allclose(td["next", "intrinsic_reward"].squeeze(-1), torch.log(0.3 * l_f + 0.7 * l_i + 1), rtol=1e-5)
 
 
-def test_omega_weights_the_sound_samples():
-    events = torch.tensor([[False, True, False], [False, False, False]] * 3)
-    td = feature_batch(events=events)
-    heavy = ISCMLoss(F_SMALL, A, hidden=16, omega=100.0).eval()
-    light = copy.deepcopy(heavy)
-    light.omega = 1.0
-    a, b = heavy.crossmodal_error(td), light.crossmodal_error(td)
-    sound = events.any(-1)
-    assert torch.allclose(a[sound], 100 * b[sound])
-    assert torch.allclose(a[~sound], b[~sound])
+def test_sound_label_is_more_than_one_value_above_minus_0_99():
+    s = -torch.ones(4, 3, 32, 32)
+    s[1, 0, 0, 0] = 0.0  # one value: silence
+    s[2, 0, 0, :2] = -0.98  # two values just above: sound
+    s[3, 0, 0, :5] = -0.99  # at the threshold, not above: silence
+    assert sound_label(s).tolist() == [0, 0, 1, 0]
+
+
+def test_iscm_code_discriminator_weighted_mean_cross_entropy():
+    """loss 0.8 * sum_i w_i CE_i / sum_i w_i with w = 1 (silence), 100 (sound); crossmodal reward
+    0.8 * log(that + 1), the same for every sample (eval mode: the second pass equals the first)."""
+    loss = ISCMLoss(F_SMALL, A, hidden=16).eval()
+    td = feature_batch(sound=(0, 2))
+    out = loss(td)
+    logp = torch.log_softmax(loss.crossmodal(td["features"]), -1)
+    y = torch.tensor([1, 0, 1, 0, 0, 0])
+    w = torch.where(y == 1, 100.0, 1.0)
+    ce = -(w * logp[torch.arange(B), y]).sum() / w.sum()
+    assert out["loss_crossmodal"].item() == pytest.approx(0.8 * ce.item(), rel=1e-5)
+    d_f, _ = _icm_outputs(loss, td)
+    expect = 0.2 * torch.log(d_f.norm(dim=-1) + 1) + 0.8 * torch.log(ce + 1)
+    assert torch.allclose(td["next", "intrinsic_reward"].squeeze(-1), expect, rtol=1e-5)
+    assert torch.allclose(td["next", "crossmodal_reward"], torch.full((B, 1), 0.8 * math.log(ce.item() + 1)))
+
+
+def test_iscm_code_regressor_mse_to_the_frozen_audio_encoder():
+    loss = ISCMLoss(F_SMALL, A, hidden=16, mode="regressor").eval()
+    loss.audio_encoder.noise_std = 0.0
+    td = feature_batch()
+    out = loss(td)
+    target = loss.audio_encoder.net(td["spectrogram"])
+    assert target.shape == (B, 36)
+    mse = (loss.crossmodal(td["features"]) - target).pow(2).mean()
+    assert out["loss_crossmodal"].item() == pytest.approx(0.8 * mse.item(), rel=1e-5)
+    assert out["crossmodal_error"].item() == pytest.approx(mse.item(), rel=1e-5)
+    assert mse.item() > 0.05  # orthogonal targets are not near zero
+
+
+def test_regressor_target_network_has_the_reference_orthogonal_init():
+    enc = ISCMLoss(F_SMALL, A, hidden=16, mode="regressor").audio_encoder
+    w = enc.net[0].weight.reshape(16, -1)  # 16 filters of 3 x 3 x 3 = 27: orthonormal rows times sqrt(2)
+    assert torch.allclose(w @ w.T, 2.0 * torch.eye(16), atol=1e-5)
+    assert not any(p.requires_grad for p in enc.parameters())
+
+
+def test_iscm_paper_form_per_sample_alpha_and_lambda():
+    loss = ISCMLoss(F_SMALL, A, hidden=16, objective="paper", alpha=0.2, lam=0.8, omega=100).eval()
+    td = feature_batch(sound=(1,))
+    out = loss(td)
+    d_f, d_i = _icm_outputs(loss, td)
+    l_d = 0.5 * d_f.pow(2).mean(-1) + 0.5 * d_i.pow(2).mean(-1)
+    logp = torch.log_softmax(loss.crossmodal(td["features"]), -1)
+    y = torch.tensor([0, 1, 0, 0, 0, 0])
+    l_c = -(100 * y * logp[:, 1] + (1 - y) * logp[:, 0])
+    assert out["loss_crossmodal"].item() == pytest.approx(0.2 * l_c.mean().item(), rel=1e-5)
+    assert (out["loss_forward"] + out["loss_inverse"]).item() == pytest.approx(0.8 * l_d.mean().item(), rel=1e-5)
+    expect = 0.8 * torch.log(l_c + 1) + 0.2 * torch.log(l_d + 1)
+    assert torch.allclose(td["next", "intrinsic_reward"].squeeze(-1), expect, rtol=1e-5)
+    batch_mean = ISCMLoss(F_SMALL, A, hidden=16, objective="paper", batch_mean_crossmodal=True).eval()
+    batch_mean.load_state_dict(loss.state_dict())
+    batch_mean(td)
+    expect = 0.8 * torch.log(l_c.mean() + 1) + 0.2 * torch.log(l_d + 1)
+    assert torch.allclose(td["next", "intrinsic_reward"].squeeze(-1), expect, rtol=1e-5)
 
 
 def test_set_keys_renames():
@@ -132,31 +211,44 @@ def test_set_keys_renames():
     assert ("next", "curiosity") in td.keys(True)
 
 
-def _grad_norm(module):
-    return sum(p.grad.abs().sum().item() for p in module.parameters() if p.grad is not None)
+def test_bad_values_are_refused():
+    with pytest.raises(ValueError, match="unknown objective 'text'; allowed: code, paper"):
+        ICMLoss(F_SMALL, A, objective="text")
+    with pytest.raises(ValueError, match="unknown ISCM mode"):
+        ISCMLoss(F_SMALL, A, mode="both")
+    with pytest.raises(ValueError, match="unknown stage 'train'; allowed: pretrain, finetune"):
+        agent(stage="train")
+    with pytest.raises(ValueError, match="pre-training needs a curiosity loss"):
+        agent(stage="pretrain", curiosity=None)
+    with pytest.raises(ValueError, match="encoder_loss 'curiosity' is not possible at stage finetune"):
+        agent(stage="finetune", curiosity=None, encoder_loss="curiosity")
 
 
-def test_encoder_gradient_from_critic_and_crossmodal_not_from_actor():
-    up = agent()
-    losses = up.losses(pixel_batch())
-    enc = up.encoder.encoder
-    for name, expect_grad in (("loss_value", True), ("loss_crossmodal", True), ("loss_actor", False)):
-        up.optimizer.zero_grad(set_to_none=True)
-        losses[name].backward(retain_graph=True)
-        assert (_grad_norm(enc) > 0) == expect_grad, name
-    up.optimizer.zero_grad(set_to_none=True)
-    losses["loss_actor"].backward(retain_graph=True)
-    assert _grad_norm(up.modules.actor) > 0
+# -- the update -------------------------------------------------------------------------------------
+def _encoder_grads(loss, up):
+    grads = torch.autograd.grad(loss, list(up.encoder.parameters()), retain_graph=True, allow_unused=True)
+    return [g is not None and g.abs().sum() > 0 for g in grads]
 
 
-def _params(module):
-    return [p.detach().clone() for p in module.parameters()]
+@pytest.mark.parametrize("encoder_loss", ["curiosity", "critic"])
+def test_what_trains_the_encoder(encoder_loss):
+    """Reference: only the curiosity losses (the critic and the actor read detached features);
+    encoder_loss=critic: the critic loss (URLB's DDPG); the actor never."""
+    up = agent(encoder_loss=encoder_loss)
+    td = up.encode(pixel_batch())
+    cur = up.curiosity_losses(td)
+    assert all(_encoder_grads(sum(v for k, v in cur.items() if k.startswith("loss_")), up)) == (
+        encoder_loss == "curiosity")
+    up.curiosity.intrinsic_reward(td)
+    value, _ = up.ddpg.loss_value(td)
+    assert all(_encoder_grads(value, up)) == (encoder_loss == "critic")
+    actor, _ = up.ddpg.loss_actor(td)
+    assert not any(_encoder_grads(actor, up))
 
 
 def test_frozen_encoder_stays_bit_identical_in_finetuning():
     up = agent(stage="finetune", curiosity=None)
-    before = _params(up.encoder)
-    actor_before = _params(up.modules.actor)
+    before, actor_before = _params(up.encoder), _params(up.modules.actor)
     for seed in range(3):
         up(pixel_batch(seed=seed))
     assert all(torch.equal(a, b) for a, b in zip(before, _params(up.encoder)))
@@ -165,12 +257,10 @@ def test_frozen_encoder_stays_bit_identical_in_finetuning():
 
 def test_regressor_audio_encoder_never_changes():
     up = agent(curiosity="iscm_reg")
-    audio = up.curiosity.audio_encoder
-    before = _params(audio)
+    before = _params(up.curiosity.audio_encoder)
     for seed in range(3):
         up(pixel_batch(seed=seed))
-    assert all(torch.equal(a, b) for a, b in zip(before, _params(audio)))
-    assert not any(p.requires_grad for p in audio.parameters())
+    assert all(torch.equal(a, b) for a, b in zip(before, _params(up.curiosity.audio_encoder)))
 
 
 @pytest.mark.parametrize("curiosity", ["icm", "iscm", "iscm_reg"])
@@ -193,7 +283,7 @@ def test_finetuning_uses_the_extrinsic_reward():
     other["next", "reward"] = other["next", "reward"] + 5
     a(batch)
     b(other)
-    assert not all(torch.equal(x, y) for x, y in zip(_params(a.modules.value), _params(b.modules.value)))
+    assert not all(torch.equal(x, y) for x, y in zip(_params(a.modules.critic), _params(b.modules.critic)))
 
 
 def test_same_seed_same_first_updates():
@@ -204,44 +294,84 @@ def test_same_seed_same_first_updates():
         metrics = [up(pixel_batch(seed=s)) for s in range(2)]
         runs.append((_params(up), metrics))
     assert all(torch.equal(x, y) for x, y in zip(runs[0][0], runs[1][0]))
-    assert all((m1 == m2).all() for m1, m2 in zip(runs[0][1], runs[1][1]))
+    for m1, m2 in zip(runs[0][1], runs[1][1]):
+        for key in m1.keys():
+            torch.testing.assert_close(m1[key], m2[key], rtol=0, atol=0, equal_nan=True)
 
 
-def test_soft_update_moves_the_target_critic():
-    up = agent()
-    target = [p.clone() for p in up.ddpg.target_value_network_params.values(True, True)]
+def test_soft_update_moves_the_target_by_tau():
+    """target <- (1 - tau) target + tau online, tau = 0.01, after the critic's step."""
+    up = agent(tau=0.01)
+    target = up.ddpg.target_value_network_params.clone()
     up(pixel_batch())
-    after = list(up.ddpg.target_value_network_params.values(True, True))
-    assert any(not torch.equal(a, b) for a, b in zip(target, after))
+    online = up.ddpg.value_network_params
+    for key, after in up.ddpg.target_value_network_params.items(True, True):
+        expect = 0.99 * target.get(key) + 0.01 * online.get(key)
+        assert torch.allclose(after, expect, atol=1e-7), key
+    assert not torch.allclose(up.ddpg.target_value_network_params.get(("module", "q1", "0", "weight")),
+                              online.get(("module", "q1", "0", "weight")))
 
 
-def test_bad_stage_and_combinations():
-    with pytest.raises(ValueError, match="unknown stage 'train'; allowed: pretrain, finetune"):
-        agent(stage="train")
-    with pytest.raises(ValueError, match="pre-training needs a curiosity loss"):
-        agent(stage="pretrain", curiosity=None)
-    with pytest.raises(ValueError, match="unknown ISCM mode"):
-        ISCMLoss(F_SMALL, A, mode="both")
+def _heads(critic, features, action):
+    return critic.module(features, action)[1]
 
 
-def test_one_encoder_pass_with_gradient_per_update():
-    """The critic and curiosity losses share one encoder pass (SharedEncoder.provide)."""
-    up = agent()
-    calls = []
-    hook = up.encoder.encoder.register_forward_hook(lambda m, i, o: calls.append(torch.is_grad_enabled()))
-    up.losses(pixel_batch())
-    hook.remove()
-    assert calls == [False, True]  # next features without gradient, then the batch's, once
+def test_critic_regresses_both_heads_onto_the_clipped_double_q_target():
+    """loss = MSE(Q1, y) + MSE(Q2, y), y = r + gamma^n min(Q1', Q2')(h', a'), a' = actor(h') (no noise here)."""
+    up = agent(stage="finetune", curiosity=None, smoothing_std=0.0, gamma=0.9)
+    with torch.no_grad():  # a target critic unlike the online one, so that the test sees which is read
+        for p in up.ddpg.target_value_network_params.values(True, True):
+            p.mul_(1.5)
+    td = up.encode(pixel_batch())
+    loss, _ = up.ddpg.loss_value(td)
+    h, h2 = td["features"], td["next", "features"]
+    target = copy.deepcopy(up.modules.critic)
+    up.ddpg.target_value_network_params.to_module(target)
+    with torch.no_grad():
+        a2 = up.modules.actor.module(h2).clamp(-1 + 1e-6, 1 - 1e-6)
+        y = td["next", "reward"] + 0.81 * _heads(target, h2, a2).amin(-1, keepdim=True)
+        q = _heads(up.modules.critic, h, td["action"])
+    expect = F.mse_loss(q[:, :1], y) + F.mse_loss(q[:, 1:], y)
+    assert loss.item() == pytest.approx(expect.item(), rel=1e-5)
+
+
+def test_actor_loss_is_minus_the_mean_of_min_q():
+    up = agent(stage="finetune", curiosity=None, smoothing_std=0.0)
+    td = up.encode(pixel_batch())
+    loss, _ = up.ddpg.loss_actor(td)
+    with torch.no_grad():
+        a = up.modules.actor.module(td["features"]).clamp(-1 + 1e-6, 1 - 1e-6)
+        expect = -_heads(up.modules.critic, td["features"], a).amin(-1).mean()
+    assert loss.item() == pytest.approx(expect.item(), rel=1e-5)
+
+
+def test_terminal_transitions_do_not_bootstrap():
+    up = agent(stage="finetune", curiosity=None, gamma=0.9)
+    td = up.encode(pixel_batch())
+    td["next", "terminated"][:3] = True
+    td["next", "done"][:3] = True
+    with torch.no_grad():
+        value = up.ddpg.value_estimator.value_estimate(td)
+    assert torch.equal(value[:3], td["next", "reward"][:3])
+    assert not torch.equal(value[3:], td["next", "reward"][3:])
 
 
 def test_td_target_discounts_by_gamma_to_the_n():
     """n-step batches (steps_to_next_obs = n) bootstrap with gamma ** n."""
-    up = agent(stage="finetune", curiosity=None, gamma=0.9)
-    batch = pixel_batch()
-    td = batch.clone(False)
+    up = agent(stage="finetune", curiosity=None, gamma=0.9, smoothing_std=0.0)
+    td = up.encode(pixel_batch())
     with torch.no_grad():
-        td["next", "features"] = up.encoder.encoder(td["next", "pixels"])
         one = up.ddpg.value_estimator.value_estimate(td.clone(False).set("steps_to_next_obs", torch.ones(B, 1, dtype=torch.long)))
         two = up.ddpg.value_estimator.value_estimate(td)
-        reward = td["next", "reward"]
-    assert torch.allclose((two - reward), 0.9 * (one - reward), atol=1e-5)
+    reward = td["next", "reward"]
+    assert torch.allclose(two - reward, 0.9 * (one - reward), atol=1e-6)
+
+
+def test_diagnostics_reward_by_sound_and_action_saturation():
+    up = agent()
+    out = up(pixel_batch())
+    assert {"intrinsic_reward_sound", "intrinsic_reward_silent", "q_value", "action_saturation"} <= set(out.keys())
+    assert 0.0 <= out["action_saturation"].item() <= 1.0
+    # pixel_batch has sound in samples 0 and 2: the weighted mean of the two parts is the mean
+    assert ((2 * out["intrinsic_reward_sound"] + 4 * out["intrinsic_reward_silent"]) / 6).item() == pytest.approx(
+        out["intrinsic_reward"].item(), rel=1e-5)

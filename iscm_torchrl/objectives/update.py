@@ -146,10 +146,7 @@ class CuriosityDDPG(nn.Module):
         td = self.encode(batch)
         out: dict[str, torch.Tensor] = {}
         if self.curiosity is not None:
-            if self.encoder_loss != "curiosity":
-                td.set("features", td.get("features").detach())
-            with self._autocast():
-                out.update(self.curiosity(td).items())
+            out.update(self.curiosity_losses(td))
             self._step(sum(v for k, v in out.items() if k.startswith("loss_")), "encoder", "curiosity")
             with self._autocast():
                 reward = self.curiosity.intrinsic_reward(td)  # with the stepped models, as the reference
@@ -167,6 +164,17 @@ class CuriosityDDPG(nn.Module):
         out["q_value"] = value["pred_value"].mean()
         out["action_saturation"] = (action.abs() > SATURATION).float().mean()
         return TensorDict({k: v.detach().float() for k, v in out.items()}, batch_size=[])
+
+    def curiosity_losses(self, td: TensorDictBase) -> dict[str, torch.Tensor]:
+        """Step 3's losses on ``td`` (from :meth:`encode`): through ``features`` where the encoder
+        trains by curiosity, on detached features otherwise (``td`` keeps its features as they are)."""
+        features = td.get("features")
+        if self.encoder_loss != "curiosity":
+            td.set("features", features.detach())
+        with self._autocast():
+            out = dict(self.curiosity(td).items())
+        td.set("features", features)
+        return out
 
     @staticmethod
     def _reward_by_sound(td: TensorDictBase, reward: torch.Tensor) -> dict[str, torch.Tensor]:
