@@ -96,6 +96,11 @@ def check_config(cfg: DictConfig) -> None:
                               f"({cfg.preset.frames_per_batch})")
     if not isinstance(cfg.collector.workers, int) or cfg.collector.workers < 0:
         raise ConfigError(f"collector.workers must be a whole number >= 0, got {cfg.collector.workers!r}")
+    workers, fpb = cfg.collector.workers, cfg.preset.frames_per_batch
+    if workers > 0 and (fpb % workers or fpb // workers < cfg.preset.n_step):
+        raise ConfigError(f"collector.workers={workers} splits preset.frames_per_batch={fpb} into one piece per "
+                          f"worker, each at least preset.n_step={cfg.preset.n_step} frames: use a multiple of "
+                          f"{workers} of at least {workers * cfg.preset.n_step}")
     for name, package in (("tensorboard", "tensorboard"), ("wandb", "wandb")):
         if cfg.logger[name] and importlib.util.find_spec(package) is None:
             raise ConfigError(f"logger.{name}=true needs the {package} package: pip install {package}")

@@ -25,13 +25,13 @@ def read_csv(path: Path) -> list[tuple[int, float]]:
     return [(int(a), float(b)) for a, b in (ln.split(",") for ln in path.read_text().splitlines() if ln)]
 
 
-@pytest.mark.parametrize("agent", ["iscm", "iscm_reg", "icm", "ddpg"])
+@pytest.mark.parametrize("agent", ["iscm", "iscm_reg", "icm", "ddpg", "ddpg_enc"])
 def test_smoke_preset_end_to_end(agent, tmp_path):
     run_dir = tmp_path / "run"
     r = train(f"agent={agent}", "preset=smoke", f"run_dir={run_dir}")
     assert r.returncode == 0, r.stderr[-2000:]
     summary = json.loads((run_dir / "summary.json").read_text())
-    stages = ["finetune_scratch"] if agent == "ddpg" else ["pretrain", "finetune_full", "finetune_pr"]
+    stages = ["finetune_scratch"] if agent.startswith("ddpg") else ["pretrain", "finetune_full", "finetune_pr"]
     assert sorted(summary) == sorted(stages)
     for stage in stages:
         frames = 300 if stage == "pretrain" else 200
@@ -42,7 +42,7 @@ def test_smoke_preset_end_to_end(agent, tmp_path):
     assert (run_dir / "config.yaml").exists()
     starts = json.loads((run_dir / "provenance.json").read_text())
     assert len(starts) == 1 and starts[0]["commit"] and "cores" in starts[0]["machine"]
-    if agent != "ddpg":
+    if not agent.startswith("ddpg"):
         # Pre-training logs the extrinsic reward of every episode (6 episodes of 50 steps) but never uses it.
         rewards = read_csv(run_dir / "logs" / "pretrain" / "scalars" / "train" / "episode_reward.csv")
         assert len(rewards) == 6
@@ -54,11 +54,15 @@ def test_smoke_preset_end_to_end(agent, tmp_path):
         assert max(v for _, v in read_csv(explore / "sound_fraction.csv")) <= 1
     if agent.startswith("iscm"):
         assert (run_dir / "logs" / "pretrain" / "scalars" / "train" / "loss_crossmodal.csv").exists()
+    last = stages[-1]
+    for name in ("q_value", "action_saturation"):  # the fidelity diagnostics, logged every log_every frames
+        assert (run_dir / "logs" / last / "scalars" / "train" / f"{name}.csv").exists()
+    assert "start" in summary[last]["q_value"]
 
 
 def test_multisync_collector_with_two_workers(tmp_path):
     run_dir = tmp_path / "run"
-    r = train("agent=ddpg", "preset=smoke", "collector.workers=2", f"run_dir={run_dir}")
+    r = train("agent=ddpg", "preset=smoke", "collector.workers=2", "preset.frames_per_batch=4", f"run_dir={run_dir}")
     assert r.returncode == 0, r.stderr[-2000:]
     assert json.loads((run_dir / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
 
@@ -102,7 +106,7 @@ def test_resume_after_sigkill(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["task=push_out_nine"], "unknown task 'push_out_nine'; allowed: push_out_ceramic, push_out_metal"),
-    (["agent=rnd"], "unknown agent 'rnd'; allowed: ddpg, icm, iscm, iscm_reg"),
+    (["agent=rnd"], "unknown agent 'rnd'; allowed: ddpg, ddpg_enc, icm, iscm, iscm_reg"),
     (["preset=huge"], "unknown preset 'huge'; allowed: cpu, paper, smoke"),
     (["finetune_task=push_out_gold"], "unknown finetune_task 'push_out_gold'"),
     (["preset.pretrain_frames=0"], "preset.pretrain_frames must be a positive whole number, got 0"),
@@ -177,7 +181,7 @@ def test_the_acting_policy_encodes_every_step():
                         "features": torch.zeros(1, modules.feature_dim)}, batch_size=[1])
     out = policy(stale)
     assert not torch.equal(out["features"], torch.zeros(1, modules.feature_dim))
-    assert torch.allclose(out["features"], modules.encoder.encoder(stale["pixels"]))
+    assert torch.allclose(out["features"], modules.encoder.module(stale["pixels"]))
 
 
 def test_resume_before_any_checkpoint_starts_the_logs_over(tmp_path):
