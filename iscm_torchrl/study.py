@@ -15,6 +15,7 @@ The seven variants of the paper (Table I, Figs. 3 and 4) come from four trainer 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -57,10 +58,15 @@ def run_state(path: Path, agent: str) -> str:
 def train_command(cfg: DictConfig) -> list[str]:
     """The trainer's multirun command line for ``cfg`` (a study config)."""
     seeds = ",".join(str(s) for s in range(int(cfg.seeds)))
-    return [sys.executable, "-m", "iscm_torchrl.train", "-m", f"seed={seeds}", f"agent={','.join(cfg.agents)}",
-            f"preset={cfg.preset.name}", f"task={cfg.task.name}", f"finetune_task={cfg.finetune_task}", "resume=true",
-            f"progress={str(bool(cfg.progress)).lower()}",
-            f"run_dir='{run_dir(cfg.root, cfg.preset.name, '${agent.name}', '${seed}')}'"]
+    command = [sys.executable, "-m", "iscm_torchrl.train", "-m", f"seed={seeds}", f"agent={','.join(cfg.agents)}",
+               f"preset={cfg.preset.name}", f"task={cfg.task.name}", f"finetune_task={cfg.finetune_task}",
+               "resume=true", f"progress={str(bool(cfg.progress)).lower()}",
+               f"run_dir='{run_dir(cfg.root, cfg.preset.name, '${agent.name}', '${seed}')}'",
+               f"export_dir='{run_dir(cfg.results, cfg.preset.name, '${agent.name}', '${seed}')}'"]
+    if int(cfg.jobs) > 1:  # side by side: each run on its share of the cores
+        threads = max(1, (os.cpu_count() or 1) // int(cfg.jobs))
+        command += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={int(cfg.jobs)}", f"threads={threads}"]
+    return command
 
 
 def check_study(cfg: DictConfig) -> None:
@@ -69,6 +75,8 @@ def check_study(cfg: DictConfig) -> None:
         raise ConfigError(f"seeds must be a whole number of at least 1, got {cfg.seeds!r}")
     if isinstance(cfg.agents, str):
         raise ConfigError(f"agents must be a list such as agents=[{cfg.agents}], got the string {cfg.agents!r}")
+    if not isinstance(cfg.jobs, int) or isinstance(cfg.jobs, bool) or cfg.jobs < 1:
+        raise ConfigError(f"jobs must be a whole number of at least 1, got {cfg.jobs!r}")
     unknown = [a for a in cfg.agents if a not in AGENT_STAGES]
     if unknown or not cfg.agents:
         raise ConfigError(f"unknown agents {list(unknown)}; allowed: a non-empty list of {', '.join(AGENT_STAGES)}")

@@ -369,8 +369,12 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if cfg.resume and cfg.stage != "eval" and summary_path.exists():
         done = json.loads(summary_path.read_text())
         if all(st in done and (run_dir / "checkpoints" / f"{st}_final.pt").exists() for st in stages_for(cfg)):
+            if cfg.export_dir and not (Path(cfg.export_dir) / "summary.json").exists():
+                export_small_files(run_dir, Path(cfg.export_dir))
             return done  # finished: nothing to run, nothing rewritten (a study's sweep passes over it)
     _check_rendering()
+    if cfg.threads is not None:
+        torch.set_num_threads(int(cfg.threads))
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     _record_provenance(run_dir / "provenance.json")
@@ -382,7 +386,21 @@ def run(cfg: DictConfig) -> dict[str, Any]:
         summary[stage] = run_stage(cfg, run_dir, stage, snapshot if uses_snapshot else None)
         _write_atomic(summary_path, json.dumps(summary, indent=2))
     _write_atomic(summary_path, json.dumps(summary, indent=2))
+    if cfg.export_dir:
+        export_small_files(run_dir, Path(cfg.export_dir))
     return summary
+
+
+EXPORTED = ("config.yaml", "summary.json", "provenance.json")
+
+
+def export_small_files(run_dir: Path, out: Path) -> None:
+    """Copy what a report needs of a finished run (``config.yaml``, ``summary.json``,
+    ``provenance.json``, ``logs/**/*.csv``; no checkpoints) to ``out``, replacing what was there."""
+    shutil.rmtree(out, ignore_errors=True)
+    for rel in [*EXPORTED, *(p.relative_to(run_dir) for p in sorted((run_dir / "logs").rglob("*.csv")))]:
+        (out / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(run_dir / rel, out / rel)
 
 
 def _record_provenance(path: Path) -> None:

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up iscm_torchrl on a Debian 12/13 machine: a Vulkan driver SAPIEN can render with, and a
-# virtual environment at .venv in the repo root with the package installed (extra `dev`).
+# virtual environment at .venv in the repo root with the package installed (extras `dev`, `slurm`).
 # Idempotent: a second run checks and returns quickly. Exits non-zero with one line naming what
 # is missing when it cannot install it.
 set -euo pipefail
@@ -69,7 +69,7 @@ ensure_venv() {
     [ -n "$whl" ] && break
   done
   if [ -n "$whl" ]; then torch_pin=("$whl"); say "using local CPU torch $(basename "$whl")"; fi
-  .venv/bin/pip install -q "${torch_pin[@]}" -e ".[dev]" || die "pip install -e .[dev] failed"
+  .venv/bin/pip install -q "${torch_pin[@]}" -e ".[dev,slurm]" || die "pip install -e .[dev,slurm] failed"
   touch "$stamp"
 }
 

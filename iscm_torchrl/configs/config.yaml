@@ -13,6 +13,8 @@ seed: 0
 run_dir: runs/${task.name}/${agent.name}/seed${seed}
 resume: false                  # true: continue the run in run_dir from its last checkpoint
 snapshot: null                 # finetune/eval: a checkpoint file; default: run_dir's pre-training one
+export_dir: null               # a finished run's small files (config, summary, provenance, CSV logs) copied here
+threads: null                  # torch's CPU threads; null: torch's default (the cores)
 logger:
   tensorboard: false           # CSV is always written; these are optional (torchrl loggers)
   wandb: false                 # offline unless WANDB_MODE says otherwise

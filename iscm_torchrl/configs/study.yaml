@@ -1,14 +1,16 @@
-# python -m iscm_torchrl.study preset=cpu seeds=3
+# python -m iscm_torchrl.study preset=study seeds=5
 defaults:
   - preset: cpu                      # smoke | cpu | paper (the trainer's presets)
   - task: push_out_three             # pre-training task
   - _self_
   - override hydra/job_logging: disabled
 
-seeds: 3                             # seeds 0 .. seeds-1
-agents: [ddpg, icm, iscm, iscm_reg]  # each pre-training agent gives two variants: init=full and init=pr
+seeds: 5                             # seeds 0 .. seeds-1
+agents: [ddpg, ddpg_enc, icm, iscm, iscm_reg]  # each pre-training agent gives two variants: init=full and init=pr
 finetune_task: push_out_ceramic
 root: runs/study                     # runs land in <root>/<preset>/<agent>/seed<seed>
+results: results                     # finished runs' small files copied to <results>/<preset>/<agent>/seed<seed>
+jobs: 2                              # runs side by side (hydra's joblib launcher), each on cores / jobs threads
 progress: true                       # the trainer's tqdm bars
 dry_run: false                       # print the plan and the trainer's command, run nothing
 
