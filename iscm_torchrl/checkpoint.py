@@ -1,23 +1,26 @@
 """Checkpoints written atomically, with the random-number states a resumed run needs.
 
-A checkpoint is ``<name>.pt`` (models, optimizer, target networks, counters, RNG states, the log
-step) beside the replay buffer dumped to ``<name>.rb<frames>/``. The buffer is dumped first under
-a new name, then the ``.pt`` is written to a temporary file and renamed over the old one, then
-older buffer dumps are deleted: a kill at any point leaves a complete previous checkpoint.
+A checkpoint is ``<name>.pt`` (models, optimizer, target networks, counters, RNG states, the
+replay buffer's length and write cursor), written to a temporary file and renamed over the old
+one. The replay buffer itself lives on disk in ``<name>.replay/`` (TorchRL's
+``LazyMemmapStorage``, see :func:`replay_dir`): each transition is written there once, when it is
+added, so a checkpoint writes only the buffer's small metadata, never its contents again. A resumed
+run maps the same files and takes the length and cursor of its ``.pt``: what was added after that
+checkpoint is ignored, and overwritten as the run goes on. That is exact while the buffer holds
+every transition of the stage (no wrap-around: all presets but ``paper``'s pre-training).
 """
 
 from __future__ import annotations
 
 import os
 import random
-import shutil
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-__all__ = ["save_atomic", "load", "rng_state", "set_rng_state", "buffer_dir"]
+__all__ = ["save_atomic", "load", "rng_state", "set_rng_state", "replay_dir"]
 
 
 def rng_state() -> dict[str, Any]:
@@ -36,33 +39,27 @@ def set_rng_state(state: dict[str, Any]) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-def buffer_dir(path: Path, frames: int) -> Path:
-    """Where the replay buffer of checkpoint ``path`` at ``frames`` frames is dumped."""
-    return path.with_name(f"{path.stem}.rb{frames}")
+def replay_dir(path: Path) -> Path:
+    """The directory of checkpoint ``path``'s replay buffer (its storage under ``storage/``)."""
+    return path.with_name(f"{path.stem}.replay")
 
 
 def save_atomic(path: Path, state: dict[str, Any], replay_buffer=None) -> None:
-    """Write ``state`` (and the replay buffer) as checkpoint ``path``, atomically."""
+    """Write ``state`` (and the replay buffer's metadata) as checkpoint ``path``, atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
     if replay_buffer is not None:
-        rb_dir = buffer_dir(path, state["frames"])
-        tmp_dir = rb_dir.with_name(rb_dir.name + ".tmp")
-        shutil.rmtree(tmp_dir, ignore_errors=True)
-        replay_buffer.dumps(tmp_dir)
-        shutil.rmtree(rb_dir, ignore_errors=True)
-        os.replace(tmp_dir, rb_dir)
-        state = {**state, "replay_buffer_dir": rb_dir.name}
+        replay_buffer.dumps(replay_dir(path))  # in place: the memory-mapped storage is only refreshed
+        state = {**state, "replay": {"len": len(replay_buffer._storage), "writer": replay_buffer._writer.state_dict()}}
     tmp = path.with_name(path.name + ".tmp")
     torch.save(state, tmp)
     os.replace(tmp, path)
-    for old in path.parent.glob(f"{path.stem}.rb*"):
-        if old.name != state.get("replay_buffer_dir"):
-            shutil.rmtree(old, ignore_errors=True)
 
 
 def load(path: Path, replay_buffer=None) -> dict[str, Any]:
-    """Read checkpoint ``path`` (and fill ``replay_buffer`` from its dump)."""
+    """Read checkpoint ``path`` (and map ``replay_buffer`` onto its storage, at the saved length)."""
     state = torch.load(path, map_location="cpu", weights_only=False)
-    if replay_buffer is not None and state.get("replay_buffer_dir"):
-        replay_buffer.loads(path.with_name(state["replay_buffer_dir"]))
+    if replay_buffer is not None and "replay" in state:
+        replay_buffer.loads(replay_dir(path))
+        replay_buffer._storage._len = state["replay"]["len"]
+        replay_buffer._writer.load_state_dict(state["replay"]["writer"])
     return state

@@ -105,12 +105,14 @@ def build_policy(modules):
     return TensorDictSequential(encode, modules.actor, noise)
 
 
-def build_replay_buffer(cfg: DictConfig, ndim: int, device: torch.device | str = "cpu"):
-    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+def build_replay_buffer(cfg: DictConfig, ndim: int, storage_dir: Path, device: torch.device | str = "cpu"):
+    """The n-step replay buffer, memory-mapped under ``storage_dir`` (written once per transition)."""
+    from torchrl.data import LazyMemmapStorage, TensorDictReplayBuffer
     from torchrl.envs import MultiStepTransform
 
     p = cfg.preset
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(p.buffer_size, ndim=ndim, device=device),
+    storage = LazyMemmapStorage(p.buffer_size, scratch_dir=storage_dir, ndim=ndim, device=device)
+    return TensorDictReplayBuffer(storage=storage,
                                   batch_size=p.batch_size,
                                   transform=MultiStepTransform(n_steps=p.n_step, gamma=p.gamma))
 
@@ -191,7 +193,10 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
                             encoder_loss=encoder_loss, gamma=p.gamma, tau=p.tau, lr=p.lr, target_critic=target_critic,
                             precision=resolve_precision(p.precision, device), seed=seed)
     policy = build_policy(modules)
-    rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1, device=device)
+    if not (cfg.resume and ckpt_path.exists()):  # a fresh start: no transitions of an earlier start
+        shutil.rmtree(checkpoint.replay_dir(ckpt_path), ignore_errors=True)
+    rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1, storage_dir=checkpoint.replay_dir(ckpt_path) / "storage",
+                             device=device)
     counters = {"frames": 0, "updates": 0, "evals": []}
     if cfg.resume and ckpt_path.exists():
         state = checkpoint.load(ckpt_path, rb)
@@ -300,8 +305,8 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
                "final_return": evals[-1][1], "final_success": evals[-1][2], "q_value": counters.get("q", {}),
                "best_return": max(e[1] for e in evals), "best_success": max(e[2] for e in evals)}
     save(final_path, summary)
-    for stale in [ckpt_path, *ckpt_dir.glob(f"{stage}.rb*")]:  # the periodic checkpoint is superseded
-        shutil.rmtree(stale, ignore_errors=True) if stale.is_dir() else stale.unlink(missing_ok=True)
+    ckpt_path.unlink(missing_ok=True)  # the periodic checkpoint and its buffer are superseded
+    shutil.rmtree(checkpoint.replay_dir(ckpt_path), ignore_errors=True)
     env.close()
     eval_env.close()
     return summary
