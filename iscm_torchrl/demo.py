@@ -3,7 +3,8 @@
 ``python -m iscm_torchrl.demo task=push_out_three seed=0`` runs the scripted pusher
 (:mod:`iscm_torchrl.tasks.scripted`) through the TorchRL env, prints one line per step with each
 cube's impact impulse (N*s, summed over the step's substeps), partner and scrape, and writes the
-84x84 frames side by side to ``frames_png``.
+84x84 camera frame of every second step side by side to ``frames_png`` (default
+``demo_frames.png``; ``frames_png=`` for none).
 """
 
 from __future__ import annotations
@@ -22,10 +23,14 @@ from iscm_torchrl.tasks.scripted import scripted_push_actions
 
 
 def save_frame_strip(pixels: torch.Tensor, path: str, every: int = 2) -> None:
-    """Write frames [T, 3, H, W] (uint8) as one PNG row, every ``every``-th frame."""
+    """Write frames [T, 3 * k, H, W] (uint8) as one PNG row, every ``every``-th frame.
+
+    ``pixels`` may be frame stacks (``make_env``'s ``CatFrames`` gives 3 * k channels, oldest frame
+    first): each step's newest RGB frame, its last 3 channels, is drawn.
+    """
     import imageio.v2 as imageio
 
-    strip = torch.cat(list(pixels[::every].permute(0, 2, 3, 1)), dim=1)
+    strip = torch.cat(list(pixels[::every, -3:].permute(0, 2, 3, 1)), dim=1)
     imageio.imwrite(path, strip.cpu().numpy().astype(np.uint8))
 
 

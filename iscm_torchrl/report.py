@@ -1,7 +1,9 @@
-"""The study's figures, tables and claim checks, from its run directories.
+"""The study's figures, tables and claim checks, from its runs' committed small files.
 
-``python -m iscm_torchrl.report preset=cpu`` reads ``<root>/<preset>/<agent>/seed<seed>/`` (the
-layout of :mod:`iscm_torchrl.study`) and writes:
+``python -m iscm_torchrl.report preset=study`` reads ``<root>/<preset>/<agent>/seed<seed>/``
+(default root ``results/``, where the study copies each finished run's config, summary,
+provenance and CSV logs; a run directory of :mod:`iscm_torchrl.study` has the same layout) and
+writes, the same bytes from the same inputs:
 
 - ``fig2_pretrain_extrinsic.png``: extrinsic episode return monitored (never used) during
   pre-training, ICM vs ISCM (the paper's Fig. 2);
@@ -9,19 +11,22 @@ layout of :mod:`iscm_torchrl.study`) and writes:
 - ``fig4_discriminator_vs_regressor.png``: ISCM and ISCM-PR against ISCM/Reg and ISCM/Reg-PR (Fig. 4);
 - ``fig5_exploration.png``: impacts per episode, cube displacement and fraction of steps with
   sound during pre-training, per curiosity agent;
-- ``results.md``: the tables (mean and 95% confidence interval over seeds), the paper's claims
-  checked against them, the commands, the commits and the machines.
+- ``fig6_aggregate.png``: the interquartile mean (IQM) of each variant's fine-tuning AUC and final
+  return, with 95% stratified-bootstrap intervals (rliable);
+- ``results.md``: the tables (mean and 95% Student-t interval over seeds; IQM and bootstrap
+  intervals), the paper's claims checked by a Welch interval and by the probability of
+  improvement, beside round 1's verdicts (``docs/round1/results.md``), the fidelity diagnostics,
+  the commands, the commits and the machines.
 
 Curves: each seed's episodes are averaged in ``bins`` equal frame windows, then the seeds are
-averaged; the band is the 95% Student-t confidence interval of that mean (no band with one seed).
-Only finished stages (in ``summary.json``) are used.
+averaged; the band is the 95% percentile-bootstrap interval of that mean over seeds (no band with
+one seed). Only finished stages (in ``summary.json``) are used.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,14 +34,15 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig
 
-from iscm_torchrl import provenance
 from iscm_torchrl.config_check import ConfigError, exit_on_config_error, run_checked
+from iscm_torchrl.rl_stats import bootstrap_mean_band, iqm_interval, probability_of_improvement
 from iscm_torchrl.study import AGENT_STAGES, VARIANTS
 
 # The paper's colours: ICM orange, ISCM green, ISCM/Reg red, DDPG grey; -PR dashed.
-COLOURS = {"ddpg": "0.45", "icm": "tab:orange", "iscm": "tab:green", "iscm_reg": "tab:red"}
+COLOURS = {"ddpg": "0.45", "ddpg_enc": "0.7", "icm": "tab:orange", "iscm": "tab:green", "iscm_reg": "tab:red"}
 AGENT_LABELS = {"icm": "ICM", "iscm": "ISCM", "iscm_reg": "ISCM/Reg"}
-FIG3 = ("DDPG", "ICM", "ICM-PR", "ISCM", "ISCM-PR")
+FIG3 = ("DDPG", "DDPG-Enc", "ICM", "ICM-PR", "ISCM", "ISCM-PR")
+ROUND1 = Path(__file__).resolve().parents[1] / "docs" / "round1" / "results.md"
 FIG4 = ("ISCM", "ISCM-PR", "ISCM/Reg", "ISCM/Reg-PR")
 EXPLORE = (("impacts", "impacts per episode"), ("cube_displacement", "cube displacement per episode (m)"),
            ("sound_fraction", "fraction of steps with sound"))
@@ -231,8 +237,15 @@ def verdict(diff: float, half: float, expect: str) -> str:
                                                       "; the mean difference points the other way")
 
 
-def claims(variants: dict, explore: dict) -> list[tuple[str, str, str]]:
-    """The paper's claims as (claim, numbers, verdict), where the study has both sides."""
+def _interval(point: float, low: float, high: float, digits: int = 2) -> str:
+    if np.isnan(point):
+        return "n/a"
+    return f"{point:.{digits}f}" + ("" if np.isnan(low) else f" [{low:.{digits}f}, {high:.{digits}f}]")
+
+
+def claims(variants: dict, explore: dict) -> list[tuple[str, str, str, str]]:
+    """The paper's claims as (claim, Welch numbers, probability of improvement, verdict), where
+    the study has both sides. The verdict reads the Welch interval."""
     out = []
 
     def check(text: str, a: list[float], b: list[float], label: str, expect: str = "positive") -> None:
@@ -240,7 +253,7 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str]]:
         seeds = [int(np.count_nonzero(~np.isnan(np.asarray(x, dtype=np.float64)))) for x in (a, b)]
         numbers = f"{label}: {diff:+.3f}" + ("" if np.isnan(half) else f" ± {half:.3f}") + \
             f" ({seeds[0]} vs {seeds[1]} seeds)"
-        out.append((text, numbers, verdict(diff, half, expect)))
+        out.append((text, numbers, _interval(*probability_of_improvement(a, b)), verdict(diff, half, expect)))
 
     if "ICM" in explore and "ISCM" in explore:
         check("Fig. 2: ISCM collects more extrinsic reward than ICM during pre-training",
@@ -266,32 +279,103 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str]]:
     return out
 
 
+def iqm_rows(variants: dict) -> list[list[str]]:
+    """Per variant: IQM [95% stratified-bootstrap interval] of the AUC (eval, train) and final return."""
+    return [[v, str(len(m["final_return"])), *(_interval(*iqm_interval(m[k])) for k in
+                                                ("auc_eval", "auc_train", "final_return"))]
+            for v, m in variants.items()]
+
+
+def _mean_over(curve: np.ndarray, start: float = -np.inf, stop: float = np.inf) -> float:
+    v = curve[(curve[:, 0] > start) & (curve[:, 0] <= stop), 1] if len(curve) else np.zeros(0)
+    v = v[~np.isnan(v)]
+    return float(v.mean()) if len(v) else float("nan")
+
+
+def diagnostic_rows(study: Study) -> tuple[list[list[str]], list[list[str]]]:
+    """The fidelity diagnostics: per curiosity agent, the mean intrinsic reward of pre-training's
+    samples with and without sound; per fine-tuning variant, the critic's mean Q at its first update
+    and 1,000 frames later, and the fraction of saturated actions over its first 1,000 frames of
+    updates and over the whole stage. Mean ± 95% CI over seeds."""
+    pre = []
+    for agent, label in AGENT_LABELS.items():
+        runs = study.finished(agent, "pretrain").values()
+        if runs:
+            sound = [_mean_over(read_scalar(r, "pretrain", "train/intrinsic_reward_sound")) for r in runs]
+            silent = [_mean_over(read_scalar(r, "pretrain", "train/intrinsic_reward_silent")) for r in runs]
+            sat = [_mean_over(read_scalar(r, "pretrain", "train/action_saturation")) for r in runs]
+            pre.append([label, str(len(sound)), _fmt(sound, 3), _fmt(silent, 3), _fmt(sat, 3)])
+    fine = []
+    for variant, (agent, stage) in VARIANTS.items():
+        runs = study.finished(agent, stage).values()
+        if not runs:
+            continue
+        q = [json.loads((r / "summary.json").read_text())[stage].get("q_value", {}) for r in runs]
+        start = [qq.get("start", float("nan")) for qq in q]
+        later = [qq.get("after_1000", float("nan")) for qq in q]
+        sat = [read_scalar(r, stage, "train/action_saturation") for r in runs]
+        first = [_mean_over(c, stop=c[0, 0] + 1000) if len(c) else float("nan") for c in sat]
+        fine.append([variant, str(len(q)), _fmt(start, 3), _fmt(later, 3), _fmt(first, 3),
+                     _fmt([_mean_over(c) for c in sat], 3)])
+    return pre, fine
+
+
+def round1_sections() -> list[str]:
+    """Round 1's tables (``docs/round1/results.md``, as they were), headings one level down."""
+    if not ROUND1.exists():
+        return ["(docs/round1/results.md is missing)"]
+    text = ROUND1.read_text().split("\n## ")[1:]
+    keep = [sec for sec in text if sec.startswith(("Fine-tuning", "Pre-training", "The paper's claims"))]
+    return [line for sec in keep for line in ("### " + sec.strip()).splitlines() + [""]]
+
+
+def round1_verdicts() -> dict[str, str]:
+    """Round 1's verdict for each claim (its claims table), by the claim's text."""
+    if not ROUND1.exists():
+        return {}
+    rows = [ln.strip("|").split(" | ") for ln in ROUND1.read_text().splitlines() if ln.startswith("| Fig.")
+            or ln.startswith("| Sec.")]
+    return {r[0].strip(): r[-1].strip() for r in rows}
+
+
+def figure_aggregate(variants: dict, path: Path) -> bool:
+    """IQM with 95% bootstrap intervals of each variant's fine-tuning AUC (train) and final return."""
+    import matplotlib.pyplot as plt
+
+    if not variants:
+        return False
+    names = list(variants)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 0.45 * len(names) + 1.2), sharey=True)
+    for ax, (key, label) in zip(axes, (("auc_train", "fine-tuning AUC return (train)"),
+                                       ("final_return", "final evaluation return"))):
+        for i, v in enumerate(names):
+            point, low, high = iqm_interval(variants[v][key])
+            agent = VARIANTS[v][0]
+            if not np.isnan(low):
+                ax.plot([low, high], [i, i], color=COLOURS[agent], lw=6, alpha=0.4, solid_capstyle="butt")
+            ax.plot([point], [i], "|", color="k", ms=14)
+        ax.set(xlabel=f"IQM of {label}", xlim=(-1.05, 1.05))
+    axes[0].set_yticks(range(len(names)), names)
+    axes[0].invert_yaxis()
+    fig.suptitle("IQM with 95% stratified-bootstrap intervals (rliable)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True
+
+
 # -- figures --------------------------------------------------------------------------------------
-# The range each plotted metric's samples lie in: a PushOut episode returns -1 (no success) up to
-# 1 - 1/50; counts and distances are >= 0, fractions <= 1. A mean cannot leave it, but the t
-# interval of two or three seeds can (t = 12.7 for two), which would only stretch the axes: bands
-# are clipped to it.
-BOUNDS: dict[str, tuple[float | None, float | None]] = {
-    "train/episode_reward": (-1.0, 1.0), "explore/impacts": (0.0, None),
-    "explore/cube_displacement": (0.0, None), "explore/sound_fraction": (0.0, 1.0)}
-
-
 def _band(ax, runs: dict[int, Path], stage: str, metric: str, total: int, bins: int, label: str, colour: str,
           dashed: bool) -> None:
     per_seed = np.stack([binned(read_scalar(p, stage, metric), total, bins) for p in runs.values()])
-    stats = [mean_ci(per_seed[:, i]) for i in range(bins)]
-    mean = np.array([m for m, _ in stats])
-    half = np.array([h for _, h in stats])
+    mean, low, high = bootstrap_mean_band(per_seed)
     x = (np.arange(bins) + 0.5) * total / bins
     ok = ~np.isnan(mean)  # a window shorter than a collected batch can be empty
     ax.plot(x[ok], mean[ok], color=colour, ls="--" if dashed else "-", marker="o", ms=2.5,
             label=f"{label} (n={len(runs)})")
-    if not np.isnan(half).all():
-        ok &= ~np.isnan(half)
-        lower, upper = mean - half, mean + half
-        if metric in BOUNDS:
-            lower, upper = np.clip(lower, *BOUNDS[metric]), np.clip(upper, *BOUNDS[metric])
-        ax.fill_between(x[ok], lower[ok], upper[ok], color=colour, alpha=0.15, lw=0)
+    ok &= ~np.isnan(low)
+    if ok.any():
+        ax.fill_between(x[ok], low[ok], high[ok], color=colour, alpha=0.15, lw=0)
 
 
 def figure_curves(study: Study, variants: tuple[str, ...], title: str, path: Path, bins: int) -> bool:
@@ -305,7 +389,7 @@ def figure_curves(study: Study, variants: tuple[str, ...], title: str, path: Pat
         runs = study.finished(agent, stage)
         if runs:
             _band(ax, runs, stage, "train/episode_reward", study.frames(stage), bins, v, COLOURS[agent],
-                  v.endswith("-PR") or v == "DDPG")
+                  v.endswith("-PR") or v.startswith("DDPG"))
             drawn = True
     if drawn:
         ax.set(xlabel="fine-tuning frames", ylabel="episode return", title=title)
@@ -359,9 +443,10 @@ def markdown_table(header: list[str], rows: list[list[str]], empty: str = "none"
     return lines + ["| " + " | ".join(row) + " |" for row in rows]
 
 
-def results_markdown(study: Study, figures: list[str], figures_rel: str, command: str, commit: str) -> str:
+def results_markdown(study: Study, figures: list[str], figures_rel: str, command: str, notes: str = "") -> str:
     """The text of ``results.md``: provenance, tables, claims, figure links (``figures_rel``:
-    the figures' folder relative to the document; ``commit``: the report's code)."""
+    the figures' folder relative to the document), ``notes`` (hand-written, verbatim) and round 1.
+    Nothing in it depends on when or where it is made, only on the runs."""
     variants, explore = variant_rows(study), exploration_rows(study)
     commits, machines = study.provenance()
     cfg_path = next((p / "config.yaml" for runs in study.runs.values() for p in runs.values()), None)
@@ -372,8 +457,8 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
         preset = OmegaConf.to_container(OmegaConf.load(cfg_path)).get("preset", {})
     lines = [
         "# Results: the paper's study at the `%s` preset" % study.preset, "",
-        f"Made by `{command}` on {time.strftime('%Y-%m-%d')} at commit `{commit}` from the runs "
-        f"in `{study.root / study.preset}`, which the study command below made.", "",
+        f"Made by `{command}` from the runs' files in `{study.root / study.preset}` (committed: a clone "
+        "rebuilds this page and its figures byte for byte), which the study command below made.", "",
         "```", f"python -m iscm_torchrl.study preset={study.preset} seeds={study.seeds()}", command, "```", "",
         "- Runs made by commit(s): " + (", ".join(f"`{c}`" for c in sorted(commits)) or "not recorded"),
         "- Machine(s): " + ("; ".join(sorted(machines)) or "not recorded"),
@@ -398,6 +483,10 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
     header = ["variant", "seeds", "final return", "final success", "AUC return (eval)", "AUC return (train)",
               "train success"]
     lines += markdown_table(header, rows, "no fine-tuning run has finished yet")
+    lines += ["", "Interquartile mean (IQM, the middle half of the seeds) with its 95% stratified-bootstrap "
+              "interval (rliable, 2,000 resamples), as the field reports few seeds:", ""]
+    lines += markdown_table(["variant", "seeds", "IQM AUC return (eval)", "IQM AUC return (train)",
+                             "IQM final return"], iqm_rows(variants), "no fine-tuning run has finished yet")
     lines += ["", "## Pre-training exploration (task `push_out_three`, with sound; extrinsic reward never used)", "",
               "Per seed the mean over its pre-training episodes, then mean ± 95% CI over seeds. *Impacts*: "
               "(step, cube) pairs with an impact; *displacement*: summed xy distance of the cubes from their "
@@ -409,22 +498,44 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
               "displacement (m)", "sound"]
     lines += markdown_table(header, rows, "no pre-training run has finished yet")
     lines += ["", "## The paper's claims at this scale", "",
-              "Each claim, the difference it rests on (mean ± half-width of the 95% Welch interval), and "
-              "the verdict. *Not shown* means the seeds do not separate the two sides.", ""]
-    lines += markdown_table(["claim", "numbers", "verdict"], [list(c) for c in claims(variants, explore)],
-                    "no claim has both its sides finished yet", numeric_from=3)
+              "Each claim, the difference it rests on (mean ± half-width of the 95% Welch interval), the "
+              "probability of improvement P(first > second) over seeds with its 95% stratified-bootstrap "
+              "interval (0.5: no difference), this round's verdict (from the Welch interval) and round 1's "
+              "(before the fidelity fixes). *Not shown* means the seeds do not separate the two sides.", ""]
+    before = round1_verdicts()
+    rows = [[*c, before.get(c[0], "not checked")] for c in claims(variants, explore)]
+    lines += markdown_table(["claim", "numbers (Welch)", "P(improvement)", "verdict", "round 1 verdict"], rows,
+                            "no claim has both its sides finished yet", numeric_from=5)
+    pre, fine = diagnostic_rows(study)
+    lines += ["", "## Diagnostics", "",
+              "Pre-training: the mean intrinsic reward of the batch's samples with and without sound, and the "
+              "fraction of the actor's action components within 0.05 of a bound. Fine-tuning: the critic's mean "
+              "Q on the first update's batch and 1,000 frames later (extrinsic returns lie in [-1, 1]), and the "
+              "saturated fraction over the first 1,000 frames of updates and over the stage. Mean ± 95% CI.", ""]
+    lines += markdown_table(["agent", "seeds", "reward with sound", "reward without", "saturated actions"], pre,
+                            "no pre-training run has finished yet")
+    lines += [""] + markdown_table(["variant", "seeds", "Q at start", "Q after 1,000 frames",
+                                    "saturated (first 1,000)", "saturated (stage)"], fine,
+                                   "no fine-tuning run has finished yet")
+    if notes:
+        lines += ["", notes.strip()]
     lines += ["", "## Figures", ""]
     lines += [f"![{f}]({figures_rel}/{f})" for f in figures]
-    return "\n".join(lines) + "\n"
+    lines += ["", "## Round 1 (before the fidelity fixes)", "",
+              "The first study (3 seeds, 10,000 fine-tuning frames, the agent of the paper's text and URLB "
+              "rather than of its code), its numbers as they were; its runs are gone, its page and figures "
+              "are in [docs/round1/](round1/results.md).", ""]
+    lines += round1_sections()
+    return "\n".join(lines).rstrip("\n") + "\n"
 
 
 def make_report(root: str | Path, preset: str, figures_dir: str | Path, results: str | Path, bins: int,
-                command: str) -> Path:
-    """Write the figures and ``results``; returns the results path."""
+                command: str, notes: str | Path | None = None) -> Path:
+    """Write the figures and ``results`` (with the hand-written ``notes`` file, if it exists);
+    returns the results path."""
     import matplotlib
 
     matplotlib.use("Agg")
-    commit = provenance.commit()  # before this report writes anything into the checkout
     study = Study.load(root, preset)
     if not study.runs:
         raise FileNotFoundError(f"no finished runs under {Path(root) / preset}; run python -m iscm_torchrl.study "
@@ -442,13 +553,16 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
         ("fig5_exploration.png", lambda p: figure_pretrain(
             study, tuple((f"explore/{n}", label) for n, label in EXPLORE), tuple(AGENT_LABELS),
             "Exploration during pre-training", p, bins)),
+        ("fig6_aggregate.png", lambda p: figure_aggregate(variant_rows(study), p)),
     ]
     for name, draw in jobs:
         if draw(figures_dir / name):
             figures.append(name)
     results.parent.mkdir(parents=True, exist_ok=True)
     figures_rel = os.path.relpath(figures_dir.resolve(), results.parent.resolve())  # links from the markdown
-    results.write_text(results_markdown(study, figures, figures_rel, command, commit))
+    notes_path = Path(notes) if notes else None
+    text = notes_path.read_text() if notes_path is not None and notes_path.exists() else ""
+    results.write_text(results_markdown(study, figures, figures_rel, command, text))
     return results
 
 
@@ -459,7 +573,7 @@ def _main(cfg: DictConfig) -> None:
     if not isinstance(cfg.bins, int) or cfg.bins < 1:
         raise ConfigError(f"bins must be a whole number of at least 1, got {cfg.bins!r}")
     try:
-        path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, cfg.bins, command)
+        path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, cfg.bins, command, cfg.notes)
     except FileNotFoundError as e:
         raise ConfigError(str(e)) from None
     print(f"wrote {path} and the figures in {cfg.figures_dir}")

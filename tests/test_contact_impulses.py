@@ -118,3 +118,49 @@ def test_robot_and_cube_partners(three_state):
     # The metal cube's impulse on the wooden one is pressed on into the table: the wooden cube
     # takes the cube-cube impulse plus the rise of its table contact.
     assert imp[0, k].item() >= imp[1, k].item() > 0.1
+
+
+# A stock task with the impulses attached: as built (ManiSkill's default material, restitution 0,
+# bounce threshold 2 m/s: plastic impacts) and with the bounce threshold and a restitution set at
+# gym.make, as attach_contact_impulses' docstring and the README say.
+BOUNCY = dict(sim_config=dict(scene_config=dict(bounce_threshold=0.2), default_materials_config=dict(restitution=0.5)))
+
+
+def _restitution(actor):
+    import sapien
+
+    body = actor._objs[0].find_component_by_type(sapien.physx.PhysxRigidBaseComponent)
+    return body.collision_shapes[0].physical_material.restitution
+
+
+@pytest.fixture(scope="module", params=["stock", "bouncy"])
+def push_cube(request):
+    import gymnasium as gym
+
+    from iscm_torchrl.tasks import attach_contact_impulses
+
+    env = gym.make("PushCube-v1", obs_mode="state", **(BOUNCY if request.param == "bouncy" else {}))
+    attach_contact_impulses(env, [env.unwrapped.obj], ["wood"])
+    yield request.param, env
+    env.close()
+
+
+@pytest.mark.parametrize("h", [0.05, 0.1])
+def test_stock_task_drop_impulse_matches_m_sqrt_2gh_1_plus_e(push_cube, h):
+    kind, env = push_cube
+    base = env.unwrapped
+    e = (_restitution(base.obj) + _restitution(base.table_scene.table)) / 2  # PhysX's average
+    assert e == (0.0 if kind == "stock" else 0.5)
+    env.reset(seed=0)
+    base.obj.set_pose(Pose.create_from_pq(p=torch.tensor([[0.05, 0.05, base.cube_half_size + h]])))
+    hold = torch.zeros(base.action_space.shape)  # pd_joint_delta_pos: the arm stays where it is
+    imp, partner, _ = _substep_series(base, 8, hold)
+    first = imp[0].nonzero().flatten()[0].item()
+    m = base.obj._bodies[0].mass
+    assert imp[0, first].item() == pytest.approx(m * math.sqrt(2 * G * h) * (1 + e), rel=0.1)
+    assert partner[0, first].item() == PARTNER_TABLE
+    later = imp[0, first + 1:].max().item()
+    if kind == "stock":
+        assert later == 0  # plastic: no bounce, whatever the material name says
+    else:
+        assert 0 < later < imp[0, first]

@@ -71,19 +71,20 @@ def _fake_run(root: Path, agent: str, seed: int, level: float) -> None:
 def test_report_from_synthetic_runs(tmp_path):
     root = tmp_path / "runs"
     for seed in range(3):
-        for agent, level in (("ddpg", -1.0), ("icm", -0.5), ("iscm", 0.0), ("iscm_reg", 0.0)):
+        for agent, level in (("ddpg", -1.0), ("ddpg_enc", -0.9), ("icm", -0.5), ("iscm", 0.0), ("iscm_reg", 0.0)):
             _fake_run(root, agent, seed, level)
     out = tmp_path / "docs"
     results = make_report(root, "cpu", out / "figures", out / "results.md", bins=4, command="report")
     text = results.read_text()
-    for name in ("fig2_pretrain_extrinsic", "fig3_finetune", "fig4_discriminator_vs_regressor", "fig5_exploration"):
+    for name in ("fig2_pretrain_extrinsic", "fig3_finetune", "fig4_discriminator_vs_regressor", "fig5_exploration",
+                 "fig6_aggregate"):
         assert (out / "figures" / f"{name}.png").stat().st_size > 5000
         assert f"](figures/{name}.png)" in text
     assert "`abc123`" in text and "test box" in text
     # ISCM-PR sits at 0.0 + 0.01 * seed: mean 0.01 over seeds 0, 1, 2.
     row = next(ln for ln in text.splitlines() if ln.startswith("| ISCM-PR |"))
     assert row.split("|")[2].strip() == "3" and row.split("|")[3].strip().startswith("0.01 ±")
-    verdicts = {c: v for c, _, v in claims(*_rows(root))}
+    verdicts = {c: v for c, _, _, v in claims(*_rows(root))}
     assert verdicts["Fig. 3: ISCM above ICM"].startswith("holds")
     assert verdicts["Fig. 4: discriminator and regressor comparable (ISCM vs ISCM/Reg)"].startswith("consistent")
     assert verdicts["Sec. IV: with sound the agent interacts more with the objects"].startswith("holds")
@@ -105,8 +106,8 @@ def test_report_without_runs_is_a_one_line_error(tmp_path):
     assert r.returncode == 2 and "no finished runs" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
-def test_bands_stay_in_the_range_of_the_metric(tmp_path):
-    """Two seeds far apart: the t interval (t = 12.7) leaves [-1, 1], a PushOut return cannot."""
+def test_bands_are_bootstrap_intervals_inside_the_seeds_range(tmp_path):
+    """A percentile-bootstrap band of a mean over seeds lies between the seeds' lowest and highest values."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -117,9 +118,39 @@ def test_bands_stay_in_the_range_of_the_metric(tmp_path):
     _fake_run(tmp_path, "ddpg", 0, -1.0)
     _fake_run(tmp_path, "ddpg", 1, 0.5)
     runs = {s: tmp_path / "cpu" / "ddpg" / f"seed{s}" for s in (0, 1)}
-    assert mean_ci([-1.0, 0.51])[1] > 5  # unclipped, the band would reach beyond +-5
     fig, ax = plt.subplots()
     _band(ax, runs, "finetune_scratch", "train/episode_reward", 100, 2, "DDPG", "k", False)
     y = np.concatenate([path.vertices[:, 1] for c in ax.collections for path in c.get_paths()])
     plt.close(fig)
-    assert y.size and y.min() >= -1.0 and y.max() <= 1.0
+    assert y.size and y.min() >= -1.0 and y.max() <= 0.51 + 1e-9
+
+
+def test_iqm_and_probability_of_improvement_by_hand():
+    from scipy import stats
+
+    from iscm_torchrl.rl_stats import iqm_interval, probability_of_improvement
+
+    values = [0.1, -0.3, 0.7, 0.2, 0.5]
+    point, low, high = iqm_interval(values)
+    assert point == pytest.approx(stats.trim_mean(values, 0.25)) == pytest.approx((0.1 + 0.2 + 0.5) / 3)
+    assert low < point < high and low >= min(values) and high <= max(values)
+    a, b = [1.0, 2.0, 3.0], [2.0, 0.0, 0.5]
+    # P(a > b) over the 9 pairs, ties half: a=1 beats 0, 0.5 and ties nothing; 2 beats 0, 0.5, ties 2; 3 beats all
+    point, low, high = probability_of_improvement(a, b)
+    assert point == pytest.approx((2 + 2.5 + 3) / 9)
+    assert 0 <= low <= point <= high <= 1
+    assert probability_of_improvement(b, a)[0] == pytest.approx(1 - (2 + 2.5 + 3) / 9)
+
+
+def test_the_report_is_the_same_bytes_twice(tmp_path):
+    root = tmp_path / "runs"
+    for seed in range(2):
+        for agent, level in (("ddpg", -1.0), ("iscm", 0.0)):
+            _fake_run(root, agent, seed, level)
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"docs{k}"
+        make_report(root, "cpu", out / "figures", out / "results.md", bins=4, command="report")
+        outs.append(out)
+    files = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*") if p.is_file())
+    assert files and all((outs[0] / f).read_bytes() == (outs[1] / f).read_bytes() for f in files)

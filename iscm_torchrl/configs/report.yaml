@@ -1,10 +1,11 @@
-# python -m iscm_torchrl.report preset=cpu
+# python -m iscm_torchrl.report preset=study
 defaults:
-  - preset: cpu                # the study's preset: its runs are <root>/<preset>/...
+  - preset: study              # the study's preset: its runs are <root>/<preset>/...
   - _self_
   - override hydra/job_logging: disabled
 
-root: runs/study
+root: results                  # the committed small files of finished runs (runs/study: the run directories)
+notes: docs/results_notes.md   # hand-written text put in verbatim (what changed and why), if it exists
 figures_dir: docs/figures
 results: docs/results.md
 bins: 10                       # frame windows a curve is averaged in
