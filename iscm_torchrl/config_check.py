@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import importlib.util
+import os
 import re
 import sys
 from pathlib import Path
@@ -17,7 +18,8 @@ import torch
 
 from omegaconf import DictConfig
 
-__all__ = ["ConfigError", "check_argv", "check_config", "exit_on_config_error", "run_checked", "GROUPS"]
+__all__ = ["ConfigError", "check_argv", "check_config", "check_writable_dir", "exit_on_config_error", "run_checked",
+           "GROUPS"]
 
 CONFIG_DIR = Path(__file__).with_name("configs")
 
@@ -58,6 +60,15 @@ def _options(config_dir: Path, group: str) -> list[str]:
     return sorted(p.stem for p in (config_dir / group).glob("*.yaml"))
 
 
+def check_writable_dir(path: Path, name: str) -> None:
+    """Raise ConfigError unless ``path`` is a directory, or can be made one, that this user can write."""
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{name} {path} is a file, not a directory; choose a directory path")
+    existing = next(p for p in (path, *path.parents) if p.exists())
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise ConfigError(f"{name} {path} cannot be written ({existing} is not a writable directory)")
+
+
 def check_argv(argv: list[str], config_dir: Path) -> None:
     """Check ``group=option`` arguments (and ``finetune_task=``) against the config files.
 
@@ -75,8 +86,29 @@ def check_argv(argv: list[str], config_dir: Path) -> None:
                 raise ConfigError(f"unknown {key} {option!r}; allowed: {', '.join(allowed)}")
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def check_config(cfg: DictConfig) -> None:
     """Check the composed config's values."""
+    if not isinstance(cfg.seed, int) or isinstance(cfg.seed, bool) or cfg.seed < 0:
+        raise ConfigError(f"seed must be a whole number >= 0, got {cfg.seed!r}")
+    if not isinstance(cfg.run_dir, str) or not cfg.run_dir.strip():
+        raise ConfigError(f"run_dir must be a directory path, got {cfg.run_dir!r}")
+    if cfg.env.device not in (None, "cpu", "cuda") and not str(cfg.env.device).startswith("cuda:"):
+        raise ConfigError(f"unknown env.device {cfg.env.device!r}; allowed: cpu, cuda, cuda:<n>, null")
+    if cfg.env.device is not None and str(cfg.env.device).startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"env.device={cfg.env.device} needs CUDA, which this machine lacks; use env.device=cpu")
+    if cfg.threads is not None and (not isinstance(cfg.threads, int) or isinstance(cfg.threads, bool)
+                                    or cfg.threads < 1):
+        raise ConfigError(f"threads must be a whole number >= 1 or null, got {cfg.threads!r}")
+    for key in ("gamma", "tau", "lr"):
+        if not _is_number(cfg.preset[key]):
+            raise ConfigError(f"preset.{key} must be a number, got {cfg.preset[key]!r}")
+    for key in ("alpha", "beta", "lam", "omega", "eps", "icm_scale", "loss_scale", "crossmodal_scale"):
+        if key in cfg.agent and not _is_number(cfg.agent[key]):
+            raise ConfigError(f"agent.{key} must be a number, got {cfg.agent[key]!r}")
     if cfg.stage not in STAGES:
         raise ConfigError(f"unknown stage {cfg.stage!r}; allowed: {', '.join(STAGES)}")
     if cfg.init not in INITS:

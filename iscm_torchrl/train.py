@@ -42,7 +42,8 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from iscm_torchrl import checkpoint
-from iscm_torchrl.config_check import CONFIG_DIR, ConfigError, check_config, exit_on_config_error, run_checked
+from iscm_torchrl.config_check import (CONFIG_DIR, ConfigError, check_config, check_writable_dir, exit_on_config_error,
+                                       run_checked)
 
 STAGE_NAMES = ("pretrain", "finetune_full", "finetune_pr", "finetune_scratch")
 # What the replay buffer keeps of each transition: what the update reads, and the episode signals.
@@ -358,18 +359,61 @@ def stages_for(cfg: DictConfig) -> list[str]:
     return [f"finetune_{cfg.init}"]
 
 
+def default_snapshot(cfg: DictConfig, run_dir: Path) -> Path:
+    """``snapshot``, else the run's own: pre-training's final checkpoint (DDPG: its fine-tuning's)."""
+    if cfg.snapshot:
+        return Path(cfg.snapshot)
+    own = "pretrain_final.pt" if cfg.agent.curiosity != "none" else "finetune_scratch_final.pt"
+    return run_dir / "checkpoints" / own
+
+
+def check_snapshot(cfg: DictConfig, snapshot: Path) -> None:
+    """Raise ConfigError unless ``snapshot`` is a final checkpoint of this trainer with ``cfg``'s networks."""
+    if not snapshot.is_file():
+        what = "a pre-training snapshot" if cfg.agent.curiosity != "none" else "a trained checkpoint"
+        raise ConfigError(f"stage={cfg.stage} needs {what}: {snapshot} does not exist; run the stage that makes it "
+                          "first or pass snapshot=<file>")
+    try:
+        state = checkpoint.load(snapshot)
+        made = state["config"]["preset"]
+        state["modules"]["encoder"]
+    except Exception as e:
+        raise ConfigError(f"snapshot {snapshot} is not a checkpoint of this trainer ({type(e).__name__}); pass a "
+                          "<stage>_final.pt from a run's checkpoints/") from None
+    for key in ("encoder", "hidden"):
+        if made.get(key) != cfg.preset[key]:
+            raise ConfigError(f"snapshot {snapshot} was made with preset={made.get('name')} (preset.{key}="
+                              f"{made.get(key)}); this run has preset={cfg.preset.name} (preset.{key}="
+                              f"{cfg.preset[key]}): use the snapshot's preset")
+
+
+def check_resume(cfg: DictConfig, run_dir: Path) -> None:
+    """Raise ConfigError where ``resume=true`` would continue a run made with another agent or preset."""
+    saved = run_dir / "config.yaml"
+    if not (cfg.resume and saved.exists()):
+        return
+    old = OmegaConf.load(saved)
+    for key in ("agent", "preset"):
+        if old[key].name != cfg[key].name:
+            raise ConfigError(f"run_dir {run_dir} holds a run with {key}={old[key].name}; resume it with "
+                              f"{key}={old[key].name} or pick another run_dir")
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
-    """Run the stages of ``cfg``; returns the summary (also written to ``summary.json``)."""
+    """Run the stages of ``cfg``; returns the summary (also written to ``summary.json``). Every
+    check that can fail runs before anything is written."""
     check_config(cfg)
     run_dir = Path(cfg.run_dir)
-    snapshot = Path(cfg.snapshot) if cfg.snapshot else run_dir / "checkpoints" / "pretrain_final.pt"
-    needs_snapshot = cfg.stage in ("finetune", "eval") and cfg.agent.curiosity != "none"
-    if needs_snapshot and not snapshot.exists():
-        raise ConfigError(f"stage={cfg.stage} needs a pre-training snapshot: {snapshot} does not exist; "
-                          "run stage=pretrain first or pass snapshot=<file>")
+    check_writable_dir(run_dir, "run_dir")
+    if cfg.export_dir:
+        check_writable_dir(Path(cfg.export_dir), "export_dir")
+    snapshot = default_snapshot(cfg, run_dir)
+    if cfg.stage == "eval" or (cfg.stage == "finetune" and cfg.agent.curiosity != "none"):
+        check_snapshot(cfg, snapshot)
     if not cfg.resume and (run_dir / "config.yaml").exists():
         raise ConfigError(f"run_dir {run_dir} holds a run already; continue it with resume=true or pick another "
                           "run_dir")
+    check_resume(cfg, run_dir)
     summary_path = run_dir / "summary.json"
     if cfg.resume and cfg.stage != "eval" and summary_path.exists():
         done = json.loads(summary_path.read_text())
@@ -470,7 +514,11 @@ def main() -> None:
     def _main(cfg: DictConfig) -> None:
         print(json.dumps(run(cfg), indent=2))
 
-    run_checked(_main)
+    try:
+        run_checked(_main)
+    except KeyboardInterrupt:  # the checkpoints are atomic: the run goes on from its last one
+        print("interrupted: continue the run with the same command and resume=true", file=sys.stderr)
+        raise SystemExit(130) from None
 
 
 if __name__ == "__main__":
