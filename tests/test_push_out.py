@@ -199,3 +199,46 @@ def test_scripted_push_solves_the_task(task):
     assert torch.allclose(info["cube_displacement"][0], expect, atol=1e-5)
     assert info["cube_displacement"].max() > 0.05
     env.close()
+
+
+@pytest.mark.parametrize("control_mode", ["pd_ee_pos", "pd_ee_delta_pos", "pd_joint_delta_pos"])
+def test_state_round_trip_restores_the_controller_in_every_control_mode(control_mode):
+    """ManiSkill's convention: set_state_dict(get_state_dict()) gives back the same observation
+    (the pd_ee_pos target pose included) and the same next step."""
+    env = make("PushOutThree-v1", control_mode=control_mode)
+    env.reset(seed=3)
+    gen = torch.Generator().manual_seed(0)
+    dim = env.action_space.shape[-1]
+    for _ in range(5):
+        env.step(torch.rand(dim, generator=gen) * 2 - 1)
+    state, obs = env.get_state_dict(), env.get_obs()
+    action = torch.rand(dim, generator=gen) * 2 - 1
+    after = env.step(action)[0]
+    for _ in range(20):
+        env.step(torch.rand(dim, generator=gen) * 2 - 1)
+    env.set_state_dict(state)
+    assert torch.allclose(env.get_obs(), obs, atol=1e-5)
+    assert torch.allclose(env.step(action)[0], after, atol=1e-4)
+    env.close()
+
+
+def test_state_round_trip_through_the_torchrl_wrapper():
+    """The same next transition from a restored state, read through ManiSkillWrapper (pd_ee_pos, rgb)."""
+    from iscm_torchrl.envs import make_env
+
+    env = make_env("push_out_three", sound=False, frame_stack=1, seed=4)
+    td = env.reset()
+    for _ in range(5):
+        td = env.step(td.set("action", env.action_spec.rand()))["next"].exclude("reward", "done", "terminated",
+                                                                                 "truncated")
+    base = env.base_env.maniskill_env
+    state = base.get_state_dict()
+    action = env.action_spec.rand()
+    first = env.step(td.clone().set("action", action))["next"]
+    for _ in range(10):
+        env.step(td.clone().set("action", env.action_spec.rand()))
+    base.set_state_dict(state)
+    again = env.step(td.clone().set("action", action))["next"]
+    assert (first["pixels"].int() - again["pixels"].int()).abs().max() <= 1
+    assert torch.allclose(first["impact_impulse"], again["impact_impulse"], atol=1e-5)
+    env.close()

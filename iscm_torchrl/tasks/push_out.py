@@ -178,6 +178,10 @@ class PushOutEnv(BaseEnv):
 
     def set_state_dict(self, state: dict, env_idx: torch.Tensor | None = None):
         super().set_state_dict(state, env_idx)
+        # ManiSkill 3.0.1 saves the controller's state (pd_ee_pos: its target pose) in get_state_dict
+        # but does not restore it; without this the round trip misses the target (up to 0.14 m).
+        if "controller" in state:
+            self.agent.set_controller_state(state["controller"])
         # Teleported bodies: their contact history no longer applies.
         self.impulses.reset(torch.arange(self.num_envs, device=self.device) if env_idx is None else env_idx)
 
