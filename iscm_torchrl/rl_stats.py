@@ -8,6 +8,7 @@ is made.
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import numpy as np
@@ -26,10 +27,15 @@ def _clean(values) -> np.ndarray:
 def iqm_interval(values, reps: int = REPS) -> tuple[float, float, float]:
     """Interquartile mean of one score a seed and its 95% stratified-bootstrap interval
     (``point, low, high``; the interval NaN with fewer than 2 seeds)."""
+    return _iqm_interval(tuple(_clean(values).tolist()), reps)
+
+
+@functools.lru_cache(maxsize=None)  # a report asks for the same numbers in a table and a figure
+def _iqm_interval(values: tuple[float, ...], reps: int) -> tuple[float, float, float]:
     from rliable import library as rly
     from rliable import metrics
 
-    v = _clean(values)
+    v = np.asarray(values, dtype=np.float64)
     if len(v) == 0:
         return (float("nan"),) * 3
     if len(v) == 1:
@@ -45,10 +51,15 @@ def iqm_interval(values, reps: int = REPS) -> tuple[float, float, float]:
 def probability_of_improvement(a, b, reps: int = REPS) -> tuple[float, float, float]:
     """P(a > b): the chance that a seed of ``a`` scores above a seed of ``b`` (ties count half),
     with its 95% stratified-bootstrap interval (``point, low, high``)."""
+    return _probability_of_improvement(tuple(_clean(a).tolist()), tuple(_clean(b).tolist()), reps)
+
+
+@functools.lru_cache(maxsize=None)
+def _probability_of_improvement(a: tuple[float, ...], b: tuple[float, ...], reps: int) -> tuple[float, float, float]:
     from rliable import library as rly
     from rliable import metrics
 
-    x, y = _clean(a), _clean(b)
+    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if len(x) == 0 or len(y) == 0:
         return (float("nan"),) * 3
     if len(x) < 2 or len(y) < 2:

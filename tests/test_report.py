@@ -54,7 +54,7 @@ def _fake_run(root: Path, agent: str, seed: int, level: float) -> None:
         total = 200 if stage == "pretrain" else 100
         value = level + 0.01 * seed + (0.3 if stage == "finetune_full" else 0.0)
         scalars = path / "logs" / stage / "scalars"
-        for name, v in (("train/episode_reward", value), ("eval/return", value), ("train/success", 0.5),
+        for name, v in (("train/episode_reward", value), ("eval/return", value - 0.5), ("train/success", 0.5),
                         ("explore/impacts", 10 * level + seed), ("explore/cube_displacement", 0.1),
                         ("explore/sound_fraction", 0.2)):
             if name.startswith("explore") and stage != "pretrain":
@@ -81,9 +81,11 @@ def test_report_from_synthetic_runs(tmp_path):
         assert (out / "figures" / f"{name}.png").stat().st_size > 5000
         assert f"](figures/{name}.png)" in text
     assert "`abc123`" in text and "test box" in text
-    # ISCM-PR sits at 0.0 + 0.01 * seed: mean 0.01 over seeds 0, 1, 2.
-    row = next(ln for ln in text.splitlines() if ln.startswith("| ISCM-PR |"))
-    assert row.split("|")[2].strip() == "3" and row.split("|")[3].strip().startswith("0.01 ±")
+    # ISCM-PR's training episodes sit at 0.0 + 0.01 * seed (mean 0.01 over seeds 0, 1, 2), its
+    # evaluations 0.5 lower: each column must read its own curve.
+    row = [c.strip() for c in next(ln for ln in text.splitlines() if ln.startswith("| ISCM-PR |")).split("|")]
+    assert row[2] == "3" and row[3].startswith("0.01 ±")  # final return (summary)
+    assert row[5].startswith("-0.49 ±") and row[6].startswith("0.01 ±")  # AUC eval, AUC train
     verdicts = {c: v for c, _, _, v in claims(*_rows(root))}
     assert verdicts["Fig. 3: ISCM above ICM"].startswith("holds")
     assert verdicts["Fig. 4: discriminator and regressor comparable (ISCM vs ISCM/Reg)"].startswith("consistent")

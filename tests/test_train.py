@@ -36,9 +36,12 @@ def test_smoke_preset_end_to_end(agent, tmp_path):
     for stage in stages:
         frames = 300 if stage == "pretrain" else 200
         assert summary[stage]["frames"] == frames
-        assert summary[stage]["updates"] > 0
+        # one update every 2 frames once 100 random frames are in: at frames 100, 102, ..., frames
+        assert summary[stage]["updates"] == (frames - 100) // 2 + 1
         assert (run_dir / "checkpoints" / f"{stage}_final.pt").exists()
-        assert -1.0 <= summary[stage]["final_return"] <= 1.0
+        evals = read_csv(run_dir / "logs" / stage / "scalars" / "eval" / "return.csv")
+        assert evals[-1] == (frames, pytest.approx(summary[stage]["final_return"]))
+        assert summary[stage]["best_return"] == pytest.approx(max(v for _, v in evals))
     assert (run_dir / "config.yaml").exists()
     starts = json.loads((run_dir / "provenance.json").read_text())
     assert len(starts) == 1 and starts[0]["commit"] and "cores" in starts[0]["machine"]
