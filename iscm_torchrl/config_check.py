@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import functools
 import importlib.util
-import os
 import re
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
@@ -18,8 +18,8 @@ import torch
 
 from omegaconf import DictConfig
 
-__all__ = ["ConfigError", "check_argv", "check_config", "check_writable_dir", "exit_on_config_error", "run_checked",
-           "GROUPS"]
+__all__ = ["ConfigError", "check_argv", "check_config", "check_output_file", "check_seed", "check_writable_dir",
+           "exit_on_config_error", "run_checked", "GROUPS"]
 
 CONFIG_DIR = Path(__file__).with_name("configs")
 
@@ -49,11 +49,39 @@ def exit_on_config_error(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def run_checked(app: Callable[[], None]) -> None:
-    """Check the command line's ``group=option`` arguments (:func:`check_argv`), then run the
-    hydra ``app``: a bad option is one line and exit code 2, before hydra composes anything."""
+def run_checked(app: Callable[[], None], config_name: str) -> None:
+    """Check the command line's ``group=option`` arguments (:func:`check_argv`) and that hydra can
+    compose ``config_name`` with them (:func:`check_composes`: unknown keys, bad values), then run
+    the hydra ``app``: bad input is one line and exit code 2, before anything runs."""
     exit_on_config_error(check_argv)(sys.argv[1:], CONFIG_DIR)
+    exit_on_config_error(check_composes)(sys.argv[1:], config_name)
     app()
+
+
+SWEEP_FUNCTIONS = ("range(", "choice(", "interval(", "glob(", "tag(", "sort(", "shuffle(")
+
+
+def check_composes(argv: list[str], config_name: str) -> None:
+    """Compose ``config_name`` with the command line's overrides (a sweep's first value; hydra's own
+    ``hydra/...`` settings left to hydra) and raise ConfigError with hydra's message on one line."""
+    from hydra import compose, initialize_config_dir
+
+    overrides = []
+    for arg in argv:
+        if arg.startswith("-") or arg.lstrip("+~").startswith(("hydra/", "hydra.")):
+            continue
+        key, sep, value = arg.partition("=")
+        if value.startswith(SWEEP_FUNCTIONS):
+            continue
+        if sep and "," in value and not value.startswith(("[", "{", "'", '"')):
+            value = value.split(",")[0]
+        overrides.append(f"{key}{sep}{value}")
+    try:
+        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+            compose(config_name, overrides=overrides)
+    except Exception as e:  # hydra's and omegaconf's errors: several lines, one meaning
+        message = " ".join(line.strip() for line in str(e).splitlines() if line.strip())
+        raise ConfigError(message or type(e).__name__) from None
 
 
 def _options(config_dir: Path, group: str) -> list[str]:
@@ -64,9 +92,29 @@ def check_writable_dir(path: Path, name: str) -> None:
     """Raise ConfigError unless ``path`` is a directory, or can be made one, that this user can write."""
     if path.exists() and not path.is_dir():
         raise ConfigError(f"{name} {path} is a file, not a directory; choose a directory path")
-    existing = next(p for p in (path, *path.parents) if p.exists())
-    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigError(f"{name} {path} cannot be written ({existing} is not a writable directory)")
+    existing = next(p for p in (path.absolute(), *path.absolute().parents) if p.exists())
+    try:  # a real probe: permission bits do not tell root (or a read-only mount) the truth
+        if not existing.is_dir():
+            raise OSError
+        tempfile.TemporaryFile(dir=existing).close()
+    except OSError:
+        raise ConfigError(f"{name} {path} cannot be written ({existing} is not a writable directory)") from None
+
+
+def check_output_file(path: Path, name: str, make_folder: bool = False) -> None:
+    """Raise ConfigError unless a file can be written at ``path``: no directory, in a writable
+    folder that exists (or, with ``make_folder``, that the command will make)."""
+    if path.is_dir():
+        raise ConfigError(f"{name}={path} is a directory; give a file path")
+    folder = path.parent
+    if not make_folder and not folder.is_dir():
+        raise ConfigError(f"{name}={path}: the folder {folder} does not exist; make it first or choose another")
+    check_writable_dir(folder, f"{name}'s folder")
+
+
+def check_seed(seed: Any) -> None:
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ConfigError(f"seed must be a whole number >= 0, got {seed!r}")
 
 
 def check_argv(argv: list[str], config_dir: Path) -> None:
@@ -92,8 +140,7 @@ def _is_number(value) -> bool:
 
 def check_config(cfg: DictConfig) -> None:
     """Check the composed config's values."""
-    if not isinstance(cfg.seed, int) or isinstance(cfg.seed, bool) or cfg.seed < 0:
-        raise ConfigError(f"seed must be a whole number >= 0, got {cfg.seed!r}")
+    check_seed(cfg.seed)
     if not isinstance(cfg.run_dir, str) or not cfg.run_dir.strip():
         raise ConfigError(f"run_dir must be a directory path, got {cfg.run_dir!r}")
     if cfg.env.device not in (None, "cpu", "cuda") and not str(cfg.env.device).startswith("cuda:"):

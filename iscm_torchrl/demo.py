@@ -10,12 +10,14 @@ cube's impact impulse (N*s, summed over the step's substeps), partner and scrape
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import hydra
 import numpy as np
 import torch
 from omegaconf import DictConfig
 
+from iscm_torchrl.config_check import check_output_file, check_seed, exit_on_config_error, run_checked
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.materials import MATERIAL_NAMES
 from iscm_torchrl.tasks import PARTNER_NAMES
@@ -35,7 +37,11 @@ def save_frame_strip(pixels: torch.Tensor, path: str, every: int = 2) -> None:
 
 
 @hydra.main(config_path="configs", config_name="demo", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+@exit_on_config_error
+def _main(cfg: DictConfig) -> None:
+    check_seed(cfg.seed)
+    if cfg.frames_png:
+        check_output_file(Path(cfg.frames_png), "frames_png")
     env = make_env(cfg.task.env_id, seed=cfg.seed, control_mode=cfg.task.control_mode)
     td = env.reset()
     names = [MATERIAL_NAMES[i] for i in td["material_id"][0].tolist()]
@@ -61,6 +67,10 @@ def main(cfg: DictConfig) -> None:
         save_frame_strip(torch.stack(frames), cfg.frames_png)
         print(f"frames: {cfg.frames_png}")
     env.close()
+
+
+def main() -> None:
+    run_checked(_main, "demo")
 
 
 if __name__ == "__main__":

@@ -9,12 +9,14 @@ low frequencies at the bottom, upscaled to 84x84).
 from __future__ import annotations
 
 import wave
+from pathlib import Path
 
 import hydra
 import numpy as np
 import torch
 from omegaconf import DictConfig
 
+from iscm_torchrl.config_check import ConfigError, check_output_file, check_seed, exit_on_config_error, run_checked
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.tasks.scripted import scripted_policy
 
@@ -39,11 +41,17 @@ def frames_and_spectrograms(pixels: torch.Tensor, spectrograms: torch.Tensor) ->
 
 
 @hydra.main(config_path="configs", config_name="listen", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+@exit_on_config_error
+def _main(cfg: DictConfig) -> None:
     import imageio.v2 as imageio
 
+    check_seed(cfg.seed)
     if cfg.policy not in ("scripted", "random"):
-        raise SystemExit(f"policy must be 'scripted' or 'random', got {cfg.policy!r}")
+        raise ConfigError(f"unknown policy {cfg.policy!r}; allowed: scripted, random")
+    if not isinstance(cfg.out, str) or not cfg.out:
+        raise ConfigError(f"out must be a path prefix (it writes <out>.wav and <out>.png), got {cfg.out!r}")
+    for suffix in (".wav", ".png"):
+        check_output_file(Path(f"{cfg.out}{suffix}"), "out")
     env = make_env(cfg.task.env_id, seed=cfg.seed, frame_stack=1, control_mode=cfg.task.control_mode)
     audio_tf = env.transform[0]
     torch.manual_seed(cfg.seed)
@@ -61,6 +69,10 @@ def main(cfg: DictConfig) -> None:
     print(f"{cfg.task.env_id}, seed {cfg.seed}, {cfg.policy}: {data.shape[0]} steps, {events} with sound, "
           f"peak {audio.abs().max():.3f} FS -> {cfg.out}.wav, {cfg.out}.png")
     env.close()
+
+
+def main() -> None:
+    run_checked(_main, "listen")
 
 
 if __name__ == "__main__":

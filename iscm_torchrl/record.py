@@ -26,7 +26,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 
-from iscm_torchrl.config_check import ConfigError, exit_on_config_error, run_checked
+from iscm_torchrl.config_check import ConfigError, check_output_file, exit_on_config_error, run_checked
 from iscm_torchrl.train import STAGE_NAMES, load_acting_policy, task_config
 
 
@@ -145,13 +145,14 @@ def _main(cfg: DictConfig) -> None:
     except FileNotFoundError as e:
         raise ConfigError(str(e)) from None
     out = Path(cfg.out) if cfg.out else run / "episode.mp4"
+    check_output_file(out, "out", make_folder=True)
     stats = record(run, cfg.stage, cfg.get("task"), cfg.seed, cfg.episodes, out, cfg.size, cfg.spectrogram_steps)
     print(f"{out}: {stats['frames']} frames ({stats['seconds']:.1f} s), {stats['steps_with_sound']} steps with "
           f"sound, {stats['successes']} successes")
 
 
 def main() -> None:
-    run_checked(_main)
+    run_checked(_main, "record")
 
 
 if __name__ == "__main__":

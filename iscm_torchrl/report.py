@@ -34,7 +34,8 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig
 
-from iscm_torchrl.config_check import ConfigError, exit_on_config_error, run_checked
+from iscm_torchrl.config_check import (ConfigError, check_output_file, check_writable_dir, exit_on_config_error,
+                                       run_checked)
 from iscm_torchrl.rl_stats import bootstrap_mean_band, iqm_interval, probability_of_improvement
 from iscm_torchrl.study import AGENT_STAGES, VARIANTS
 
@@ -572,6 +573,8 @@ def _main(cfg: DictConfig) -> None:
     command = f"python -m iscm_torchrl.report preset={cfg.preset.name}"
     if not isinstance(cfg.bins, int) or cfg.bins < 1:
         raise ConfigError(f"bins must be a whole number of at least 1, got {cfg.bins!r}")
+    check_writable_dir(Path(cfg.figures_dir), "figures_dir")
+    check_output_file(Path(cfg.results), "results", make_folder=True)
     try:
         path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, cfg.bins, command, cfg.notes)
     except FileNotFoundError as e:
@@ -580,7 +583,7 @@ def _main(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    run_checked(_main)
+    run_checked(_main, "report")
 
 
 if __name__ == "__main__":

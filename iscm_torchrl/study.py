@@ -23,7 +23,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from iscm_torchrl.config_check import ConfigError, exit_on_config_error, run_checked
+from iscm_torchrl.config_check import ConfigError, check_writable_dir, exit_on_config_error, run_checked
 
 # Variant name -> (agent, trainer stage): the paper's labels.
 VARIANTS: dict[str, tuple[str, str]] = {
@@ -62,7 +62,8 @@ def train_command(cfg: DictConfig) -> list[str]:
                f"preset={cfg.preset.name}", f"task={cfg.task.name}", f"finetune_task={cfg.finetune_task}",
                "resume=true", f"progress={str(bool(cfg.progress)).lower()}",
                f"run_dir='{run_dir(cfg.root, cfg.preset.name, '${agent.name}', '${seed}')}'",
-               f"export_dir='{run_dir(cfg.results, cfg.preset.name, '${agent.name}', '${seed}')}'"]
+               f"export_dir='{run_dir(cfg.results, cfg.preset.name, '${agent.name}', '${seed}')}'",
+               f"hydra.sweep.dir='{Path(cfg.root) / cfg.preset.name / 'multirun'}'"]
     if int(cfg.jobs) > 1:  # side by side: each run on its share of the cores
         threads = max(1, (os.cpu_count() or 1) // int(cfg.jobs))
         command += ["hydra/launcher=joblib", f"hydra.launcher.n_jobs={int(cfg.jobs)}", f"threads={threads}"]
@@ -75,6 +76,8 @@ def check_study(cfg: DictConfig) -> None:
         raise ConfigError(f"seeds must be a whole number of at least 1, got {cfg.seeds!r}")
     if isinstance(cfg.agents, str):
         raise ConfigError(f"agents must be a list such as agents=[{cfg.agents}], got the string {cfg.agents!r}")
+    for key in ("root", "results"):
+        check_writable_dir(Path(cfg[key]), key)
     if not isinstance(cfg.jobs, int) or isinstance(cfg.jobs, bool) or cfg.jobs < 1:
         raise ConfigError(f"jobs must be a whole number of at least 1, got {cfg.jobs!r}")
     unknown = [a for a in cfg.agents if a not in AGENT_STAGES]
@@ -99,7 +102,7 @@ def _main(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    run_checked(_main)
+    run_checked(_main, "study")
 
 
 if __name__ == "__main__":

@@ -515,7 +515,7 @@ def main() -> None:
         print(json.dumps(run(cfg), indent=2))
 
     try:
-        run_checked(_main)
+        run_checked(_main, "config")
     except KeyboardInterrupt:  # the checkpoints are atomic: the run goes on from its last one
         print("interrupted: continue the run with the same command and resume=true", file=sys.stderr)
         raise SystemExit(130) from None

@@ -1,0 +1,329 @@
+"""Every other README command (set-up, tests, trainer, sweeps, study, report, record) run as the
+README writes it.
+
+The commands are read from README.md (bash blocks, ``\\`` continuations joined, ``&&`` chains
+split, and inline code in the prose), so the tests follow the README's text;
+:func:`test_every_readme_command_has_a_test` fails on a README command that no test here or in
+``tests/test_commands.py`` (demo, listen) runs. Each command runs in a subprocess with the repo's
+virtualenv, from a scratch directory standing for the repo root, so what it writes under ``runs/``,
+``results/`` and ``docs/`` lands there and never in the repository. The settings are the smallest
+that still exercise a command: ``preset=smoke`` in place of the README's preset, one or two values
+in place of a sweep's list, ``threads=1`` (the study runs on the cores beside the tests) and
+``progress=false`` appended.
+
+Three README commands compose to the very same trainer config (the quick start's main job, the
+first look ``preset=smoke`` and the Training section's, each at the smoke preset): each is composed
+with hydra's ``--cfg=job``, and a config trained already in this module is not trained twice; the
+test checks the run that config made.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+README = (REPO / "README.md").read_text()
+VENV_PYTHON = REPO / ".venv" / "bin" / "python"
+PY = str(VENV_PYTHON) if VENV_PYTHON.exists() else sys.executable
+TIMEOUT = 1200
+SMALL = {"threads": "1", "progress": "false"}  # appended to every trainer and study command
+SMOKE = yaml.safe_load((REPO / "iscm_torchrl/configs/preset/smoke.yaml").read_text())
+AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",)}  # else the three below
+CURIOSITY_STAGES = ("pretrain", "finetune_full", "finetune_pr")
+
+
+# -- the README's commands ------------------------------------------------------------------------
+def readme_shell_commands() -> list[str]:
+    """Every shell command the README shows, in order, each once: the lines of bash blocks
+    (continuations joined, comments dropped, ``&&`` chains split) and inline code in the prose
+    that starts with a program (``.venv/bin/python``, ``python``, ``bash``, ``pip``)."""
+    found = []
+    for block in re.findall(r"^```bash\n(.*?)^```", README, re.S | re.M):
+        for line in block.replace("\\\n", " ").splitlines():
+            found += line.partition(" #")[0].split("&&")
+    prose = re.sub(r"^```.*?^```", "", README, flags=re.S | re.M)
+    found += [span for span in re.findall(r"`([^`\n]+)`", prose)
+              if span.split()[0] in (".venv/bin/python", "python", "bash", "pip")]
+    out = []
+    for command in found:
+        command = " ".join(command.split())
+        if command and command not in out:
+            out.append(command)
+    return out
+
+
+COMMANDS = readme_shell_commands()
+
+
+def module_of(command: str) -> str | None:
+    args = shlex.split(command)
+    return args[2] if args[0] == ".venv/bin/python" and args[1] == "-m" else None
+
+
+def trainer(command: str, *, multirun: bool, launcher: str | None = None) -> bool:
+    args = shlex.split(command)
+    if module_of(command) != "iscm_torchrl.train" or ("-m" in args[3:]) != multirun:
+        return False
+    return next((a.split("=", 1)[1] for a in args if a.startswith("hydra/launcher=")), None) == launcher
+
+
+SETUP = [c for c in COMMANDS if c == "bash scripts/setup.sh"]
+PYTEST = [c for c in COMMANDS if module_of(c) == "pytest"]
+PIP = [c for c in COMMANDS if c.startswith("pip install ")]
+TRAIN = [c for c in COMMANDS if trainer(c, multirun=False)]
+SWEEP = [c for c in COMMANDS if trainer(c, multirun=True)]
+SLURM = [c for c in COMMANDS if trainer(c, multirun=True, launcher="slurm")]
+SLURM_LOCAL = [c for c in COMMANDS if trainer(c, multirun=True, launcher="slurm_local")]
+STUDY = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.study"]
+REPORT = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.report"]
+RECORD = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.record"]
+ELSEWHERE = [c for c in COMMANDS if module_of(c) in ("iscm_torchrl.demo", "iscm_torchrl.listen")]  # test_commands.py
+
+
+def test_every_readme_command_has_a_test():
+    groups = [SETUP, PYTEST, PIP, TRAIN, SWEEP, SLURM, SLURM_LOCAL, STUDY, REPORT, RECORD, ELSEWHERE]
+    covered = [c for group in groups for c in group]
+    assert sorted(covered) == sorted(COMMANDS), f"README commands no test runs: {set(COMMANDS) - set(covered)}"
+    # The README's commands as this module expects them (one of each, three trainer runs).
+    assert all(len(g) == 1 for g in (SETUP, PYTEST, PIP, SWEEP, SLURM, SLURM_LOCAL, STUDY, REPORT, RECORD))
+    assert len(TRAIN) == 3 and ".venv/bin/python -m iscm_torchrl.train preset=smoke" in TRAIN
+
+
+# -- running them ---------------------------------------------------------------------------------
+def edit(command: str, **values: str | None) -> str:
+    """``command`` with the arguments ``key=value`` of ``values`` set: an argument already there gets
+    the new value in place (hydra refuses an override given twice; None removes it), the others are
+    appended."""
+    args = shlex.split(command)
+    for key, value in values.items():
+        at = [i for i, a in enumerate(args) if a.split("=", 1)[0] == key]
+        if at and value is None:
+            del args[at[0]]
+        elif at:
+            args[at[0]] = f"{key}={value}"
+        elif value is not None:
+            args.append(f"{key}={value}")
+    return shlex.join(args)
+
+
+def value(command: str, key: str) -> str:
+    return next(a.split("=", 1)[1] for a in shlex.split(command) if a.split("=", 1)[0] == key)
+
+
+def argv(command: str) -> list[str]:
+    args = shlex.split(command)
+    if args[0] == ".venv/bin/python":
+        return [PY, *args[1:]]
+    if args[0] == "pip":
+        return [PY, "-m", "pip", *args[1:]]
+    return args
+
+
+def run(command: str, cwd: Path, *extra: str, timeout: float = TIMEOUT) -> subprocess.CompletedProcess:
+    r = subprocess.run([*argv(command), *extra], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, f"{command} {' '.join(extra)}\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+    return r
+
+
+def check_run(path: Path, agent: str, frames: dict | None = None) -> dict:
+    """A finished trainer run in ``path``: its files and every stage of ``agent`` at the smoke frames."""
+    summary = json.loads((path / "summary.json").read_text())
+    stages = AGENT_STAGES.get(agent, CURIOSITY_STAGES)
+    assert set(summary) == set(stages)
+    for stage in stages:
+        expect = SMOKE["pretrain_frames"] if stage == "pretrain" else SMOKE["finetune_frames"]
+        assert summary[stage]["frames"] == expect
+        assert (path / "checkpoints" / f"{stage}_final.pt").exists()
+        assert (path / "logs" / stage / "scalars" / "eval" / "return.csv").exists()
+    assert (path / "config.yaml").exists() and (path / "provenance.json").exists()
+    return summary
+
+
+def printed_summary(stdout: str) -> dict:
+    """The trainer's summary, printed as indented JSON at the end of its output."""
+    start = re.search(r"^\{$", stdout, re.M)
+    assert start, stdout[-2000:]
+    return json.JSONDecoder().raw_decode(stdout[start.start():])[0]
+
+
+# -- quick start: set-up and tests ----------------------------------------------------------------
+def test_setup_script_returns_at_once_when_set_up():
+    """``bash scripts/setup.sh`` (CI runs it before the tests) is idempotent: on a set-up machine it
+    returns 0 at once. When ``pyproject.toml`` is newer than its install stamp it would reinstall
+    the package into the virtualenv under the running tests: then it is left to the user."""
+    (command,) = SETUP
+    stamp = REPO / ".venv" / ".iscm-installed"
+    if not stamp.exists() or stamp.stat().st_mtime <= (REPO / "pyproject.toml").stat().st_mtime:
+        pytest.skip("pyproject.toml is newer than .venv/.iscm-installed: setup.sh would reinstall; run it first")
+    start = time.monotonic()
+    r = run(command, REPO, timeout=120)
+    assert time.monotonic() - start < 60
+    assert "ready: .venv/bin/python" in r.stderr
+
+
+def test_pytest_command_collects_the_tests():
+    """``.venv/bin/python -m pytest -q`` from the repo root, with ``--collect-only`` (this is that
+    run; running it again inside itself would take the whole suite twice)."""
+    (command,) = PYTEST
+    r = run(command, REPO, "--collect-only", "-p", "no:cacheprovider")
+    assert re.search(r"^\d+ tests collected", r.stdout, re.M), r.stdout[-2000:]
+    assert "tests/test_readme_train.py::test_pytest_command_collects_the_tests" in r.stdout
+
+
+def test_pip_install_names_the_submitit_launcher(tmp_path):
+    """``pip install hydra-submitit-launcher`` names the package of the slurm extra, and it is the
+    one that provides ``hydra/launcher=submitit_*`` (run offline: it is installed, nothing changes)."""
+    (command,) = PIP
+    package = command.split()[-1]
+    assert f'slurm = ["{package}' in (REPO / "pyproject.toml").read_text()
+    r = run(command, tmp_path, "--no-index", "--dry-run")
+    assert "already satisfied" in r.stdout
+    run(".venv/bin/python -c 'import hydra_plugins.hydra_submitit_launcher'", tmp_path)
+
+
+# -- the trainer: one run -------------------------------------------------------------------------
+_TRAINED: dict[str, Path] = {}  # composed config -> the scratch root of the run it made
+
+
+@pytest.mark.parametrize("command", TRAIN)
+def test_train_command(command, tmp_path):
+    """The quick start's main job, the first look and the Training section's command, at the smoke
+    preset, from a scratch repo root: the README's run directory with every stage finished."""
+    command = edit(command, preset="smoke", **SMALL)
+    composed = run(command, tmp_path, "--cfg=job", "--resolve").stdout
+    config = yaml.safe_load(composed)
+    assert config["preset"]["name"] == "smoke" and config["threads"] == 1
+    root = _TRAINED.get(composed)
+    if root is None:  # not trained yet in this module: run it
+        r = run(command, tmp_path)
+        assert printed_summary(r.stdout).keys() == set(CURIOSITY_STAGES)
+        root = _TRAINED[composed] = tmp_path
+    path = root / config["run_dir"]
+    assert config["run_dir"] == f"runs/{config['task']['name']}/{config['agent']['name']}/seed{config['seed']}"
+    if "task=push_out_three" in command and config["agent"]["name"] == "iscm":  # the quick start's promise
+        assert "`runs/push_out_three/iscm/seed0/`" in README and path == root / "runs/push_out_three/iscm/seed0"
+    check_run(path, config["agent"]["name"])
+    assert yaml.safe_load((path / "config.yaml").read_text())["preset"]["name"] == "smoke"
+
+
+# -- sweeps ---------------------------------------------------------------------------------------
+def test_multirun_sweep_command(tmp_path):
+    """``-m agent=iscm,icm seed=0,1,2`` with one seed: hydra's basic launcher, one run after another,
+    each in its own run_dir; the sweep dir (``runs/multirun``) in the scratch root."""
+    (command,) = SWEEP
+    assert value(command, "agent") == "iscm,icm"
+    command = edit(command, seed="0", preset="smoke", **SMALL)
+    r = run(command, tmp_path)
+    assert r.stdout.count('"finetune_pr": {') == 2  # each run prints its summary
+    for agent in ("iscm", "icm"):
+        check_run(tmp_path / "runs/push_out_three" / agent / "seed0", agent)
+    assert (tmp_path / "runs/multirun").is_dir()
+
+
+def test_slurm_command_composes_for_slurm(tmp_path):
+    """The Slurm sweep's launcher settings compose with hydra's submitit plugin (``--cfg=hydra`` on
+    its first job: hydra prints the config and submits nothing; there is no cluster here)."""
+    (command,) = SLURM
+    assert value(command, "hydra/launcher") == "slurm" and value(command, "preset") == "paper"
+    first = {key: value(command, key).split(",")[0] for key in ("agent", "seed")}
+    args = shlex.split(edit(command, **first, **{"hydra.launcher.partition": "debug"}))
+    assert args[3] == "-m"
+    del args[3]  # hydra's --cfg prints one job's config, not a multirun's
+    r = run(shlex.join(args), tmp_path, "--cfg=hydra")
+    launcher = yaml.safe_load(r.stdout)["hydra"]["launcher"]
+    assert launcher["_target_"].endswith("submitit_launcher.SlurmLauncher")
+    assert launcher["partition"] == "debug" and launcher["gpus_per_node"] == 1 and launcher["nodes"] == 1
+    assert launcher["submitit_folder"].startswith("${hydra.sweep.dir}/")
+
+
+def test_slurm_sweep_runs_through_submitit_locally(tmp_path):
+    """The README's local check of the Slurm path: the same kind of sweep (its launcher slurm_local,
+    submitit's local executor), each run a job process with its submitit logs in the sweep dir."""
+    (command,) = SLURM_LOCAL
+    (slurm,) = SLURM
+    # The same sweep as the Slurm command but for the launcher, preset, partition and the sweep's values.
+    differ = ("hydra/launcher", "preset", "hydra.launcher.partition", "agent", "seed")
+    keep = [a for a in shlex.split(slurm) if a.split("=", 1)[0] not in differ]
+    assert keep == [a for a in shlex.split(command) if a.split("=", 1)[0] not in differ]
+    r = run(edit(command, **SMALL), tmp_path)
+    agent, seeds = value(command, "agent"), value(command, "seed").split(",")
+    assert len(seeds) == 2
+    assert "submitit 'local' sweep output dir" in r.stdout + r.stderr
+    for seed in seeds:
+        check_run(tmp_path / "runs/push_out_three" / agent / f"seed{seed}", agent)
+    jobs = [p for p in (tmp_path / "runs/multirun/.submitit").iterdir() if p.is_dir()]
+    assert len(jobs) == len(seeds)
+    assert all(list(job.glob("*_result.pkl")) and list(job.glob("*.out")) for job in jobs)
+
+
+# -- the study, its report and a video --------------------------------------------------------------
+STUDY_AGENTS = ["ddpg", "iscm"]  # a baseline and the agent the README's record command shows
+
+
+@pytest.fixture(scope="module")
+def study_root(tmp_path_factory):
+    """The README's study command at the smoke preset, one seed, two agents (side by side, jobs=2 as
+    the README's), from a scratch repo root; its report and record tests read what it made."""
+    (command,) = STUDY
+    root = tmp_path_factory.mktemp("study")
+    command = edit(command, preset="smoke", seeds="1", agents=f"[{','.join(STUDY_AGENTS)}]", progress="false")
+    r = run(command, root)
+    return root, r
+
+
+def test_study_command(study_root):
+    root, r = study_root
+    assert "hydra/launcher=joblib hydra.launcher.n_jobs=2" in r.stdout  # two runs at a time, as the README says
+    for agent in STUDY_AGENTS:
+        assert f"{agent:>9} seed 0: new" in r.stdout
+        check_run(root / "runs/study/smoke" / agent / "seed0", agent)
+        exported = root / "results/smoke" / agent / "seed0"  # the small files, copied to results/
+        assert {p.name for p in exported.iterdir()} >= {"config.yaml", "summary.json", "provenance.json", "logs"}
+        assert not (exported / "checkpoints").exists()
+    again = run(edit(STUDY[0], preset="smoke", seeds="1", agents=f"[{','.join(STUDY_AGENTS)}]", progress="false"),
+                root)  # the same command again: everything is done, nothing runs
+    assert all(f"{agent:>9} seed 0: done" in again.stdout for agent in STUDY_AGENTS)
+
+
+def test_report_command(study_root):
+    """``report preset=cpu`` at the study's preset: the README's outputs, docs/results.md and
+    docs/figures/, in the scratch root, from the study's results/."""
+    root, _ = study_root
+    (command,) = REPORT
+    assert "docs/results.md and docs/figures/" in README[README.index(command):].splitlines()[0]
+    r = run(edit(command, preset="smoke"), root)
+    assert "wrote docs/results.md" in r.stdout
+    text = (root / "docs/results.md").read_text()
+    assert "python -m iscm_torchrl.report preset=smoke" in text and "ISCM" in text
+    figures = sorted(p.name for p in (root / "docs/figures").glob("*.png"))
+    assert figures and all(f"figures/{name}" in text for name in figures)
+
+
+def test_record_command(study_root):
+    """``record run=runs/study/cpu/iscm/seed0 stage=finetune_pr`` on the smoke study's iscm run: its
+    default output ``<run>/episode.mp4``, frames and an AAC sound track at 20 frames/s."""
+    import imageio_ffmpeg
+    import numpy as np
+
+    root, _ = study_root
+    (command,) = RECORD
+    readme_run = value(command, "run")
+    assert readme_run == "runs/study/cpu/iscm/seed0"  # <root>/<preset>/<agent>/seed<seed>
+    run_path = readme_run.replace("/cpu/", "/smoke/")
+    r = run(edit(command, run=run_path, size="112"), root)
+    out = root / run_path / "episode.mp4"
+    frames = imageio_ffmpeg.read_frames(str(out))
+    meta = next(frames)
+    assert meta["audio_codec"] == "aac" and meta["size"] == (3 * 112, 112) and meta["fps"] == 20
+    images = [np.frombuffer(f, dtype=np.uint8) for f in frames]
+    assert 1 <= len(images) <= 50 and images[0].std() > 10
+    assert int(r.stdout.split(" frames")[0].rsplit(" ", 1)[-1]) == len(images)  # "... <steps> frames ..."
