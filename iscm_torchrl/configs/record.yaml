@@ -1,4 +1,4 @@
-# python -m iscm_torchrl.record run=runs/study/cpu/iscm/seed0 [stage=finetune_pr] [task=push_out_three]
+# python -m iscm_torchrl.record run=runs/study/study/iscm/seed0 [stage=finetune_pr] [task=push_out_three]
 defaults:
   - task: null                 # default: the run's fine-tuning task
   - _self_
