@@ -8,8 +8,9 @@ split, and inline code in the prose), so the tests follow the README's text;
 virtualenv, from a scratch directory standing for the repo root, so what it writes under ``runs/``,
 ``results/`` and ``docs/`` lands there and never in the repository. The settings are the smallest
 that still exercise a command: ``preset=smoke`` in place of the README's preset, one or two values
-in place of a sweep's list, ``threads=1`` (the study runs on the cores beside the tests) and
-``progress=false`` appended.
+in place of a sweep's list, and ``progress=false`` appended, with ``threads=1`` for the trainer's
+commands (two threads on two busy cores made a smoke run several times slower; the study sets
+``threads=1`` itself at ``jobs=2``).
 
 Three README commands compose to the very same trainer config (the quick start's main job, the
 first look ``preset=smoke`` and the Training section's, each at the smoke preset): each is composed
@@ -35,7 +36,7 @@ README = (REPO / "README.md").read_text()
 VENV_PYTHON = REPO / ".venv" / "bin" / "python"
 PY = str(VENV_PYTHON) if VENV_PYTHON.exists() else sys.executable
 TIMEOUT = 1200
-SMALL = {"threads": "1", "progress": "false"}  # appended to every trainer and study command
+SMALL = {"threads": "1", "progress": "false"}  # appended to the trainer's commands
 SMOKE = yaml.safe_load((REPO / "iscm_torchrl/configs/preset/smoke.yaml").read_text())
 AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",)}  # else the three below
 CURIOSITY_STAGES = ("pretrain", "finetune_full", "finetune_pr")
@@ -257,16 +258,22 @@ def test_slurm_sweep_runs_through_submitit_locally(tmp_path):
     r = run(edit(command, **SMALL), tmp_path)
     agent, seeds = value(command, "agent"), value(command, "seed").split(",")
     assert len(seeds) == 2
-    assert "submitit 'local' sweep output dir" in r.stdout + r.stderr
+    assert "Submitit 'local' sweep output dir : runs/multirun" in r.stdout
     for seed in seeds:
         check_run(tmp_path / "runs/push_out_three" / agent / f"seed{seed}", agent)
-    jobs = [p for p in (tmp_path / "runs/multirun/.submitit").iterdir() if p.is_dir()]
+    jobs = [p for p in (tmp_path / "runs/multirun/.submitit").iterdir() if p.name.isdigit()]  # one a job id
     assert len(jobs) == len(seeds)
-    assert all(list(job.glob("*_result.pkl")) and list(job.glob("*.out")) for job in jobs)
+    for job in jobs:  # each job ran the trainer in its own process and printed its summary to its log
+        assert (job / f"{job.name}_0_result.pkl").exists()
+        assert printed_summary((job / f"{job.name}_0_log.out").read_text()).keys() == {"finetune_scratch"}
 
 
 # -- the study, its report and a video --------------------------------------------------------------
 STUDY_AGENTS = ["ddpg", "iscm"]  # a baseline and the agent the README's record command shows
+
+
+def small_study(command: str) -> str:
+    return edit(command, preset="smoke", seeds="1", agents=f"[{','.join(STUDY_AGENTS)}]", progress="false")
 
 
 @pytest.fixture(scope="module")
@@ -275,8 +282,7 @@ def study_root(tmp_path_factory):
     the README's), from a scratch repo root; its report and record tests read what it made."""
     (command,) = STUDY
     root = tmp_path_factory.mktemp("study")
-    command = edit(command, preset="smoke", seeds="1", agents=f"[{','.join(STUDY_AGENTS)}]", progress="false")
-    r = run(command, root)
+    r = run(small_study(command), root)
     return root, r
 
 
@@ -289,13 +295,12 @@ def test_study_command(study_root):
         exported = root / "results/smoke" / agent / "seed0"  # the small files, copied to results/
         assert {p.name for p in exported.iterdir()} >= {"config.yaml", "summary.json", "provenance.json", "logs"}
         assert not (exported / "checkpoints").exists()
-    again = run(edit(STUDY[0], preset="smoke", seeds="1", agents=f"[{','.join(STUDY_AGENTS)}]", progress="false"),
-                root)  # the same command again: everything is done, nothing runs
+    again = run(small_study(STUDY[0]), root)  # the same command again: everything is done, nothing runs
     assert all(f"{agent:>9} seed 0: done" in again.stdout for agent in STUDY_AGENTS)
 
 
 def test_report_command(study_root):
-    """``report preset=cpu`` at the study's preset: the README's outputs, docs/results.md and
+    """``report preset=<the study's>`` at the smoke preset: the README's outputs, docs/results.md and
     docs/figures/, in the scratch root, from the study's results/."""
     root, _ = study_root
     (command,) = REPORT
@@ -309,16 +314,17 @@ def test_report_command(study_root):
 
 
 def test_record_command(study_root):
-    """``record run=runs/study/cpu/iscm/seed0 stage=finetune_pr`` on the smoke study's iscm run: its
+    """``record run=runs/study/<preset>/iscm/seed0 stage=finetune_pr`` on the smoke study's run: its
     default output ``<run>/episode.mp4``, frames and an AAC sound track at 20 frames/s."""
     import imageio_ffmpeg
     import numpy as np
 
     root, _ = study_root
     (command,) = RECORD
-    readme_run = value(command, "run")
-    assert readme_run == "runs/study/cpu/iscm/seed0"  # <root>/<preset>/<agent>/seed<seed>
-    run_path = readme_run.replace("/cpu/", "/smoke/")
+    # The README's run: the study's layout <root>/<preset>/<agent>/seed<seed>, at its command's preset.
+    layout = re.fullmatch(r"runs/study/(\w+)/(\w+)/seed(\d+)", value(command, "run"))
+    assert layout and layout.group(1) == value(STUDY[0], "preset") and layout.group(2) in STUDY_AGENTS
+    run_path = f"runs/study/smoke/{layout.group(2)}/seed{layout.group(3)}"
     r = run(edit(command, run=run_path, size="112"), root)
     out = root / run_path / "episode.mp4"
     frames = imageio_ffmpeg.read_frames(str(out))
