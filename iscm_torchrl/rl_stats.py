@@ -78,8 +78,8 @@ def bootstrap_mean_band(per_seed: np.ndarray, reps: int = 5_000) -> tuple[np.nda
     bootstrap band of that mean over seeds, per point ([K] each; no band with fewer than 2 seeds)."""
     rng = np.random.RandomState(SEED)
     s, k = per_seed.shape
-    with np.errstate(invalid="ignore"), np.testing.suppress_warnings() as sup:
-        sup.filter(RuntimeWarning)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():  # all-NaN points: NaN, quietly
+        warnings.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(per_seed, axis=0)
         if s < 2:
             return mean, np.full(k, np.nan), np.full(k, np.nan)

@@ -43,7 +43,7 @@ def test_dry_run_names_the_trainer_multirun_seed_outermost(tmp_path):
     r = study("preset=smoke", "seeds=3", f"root={tmp_path}", "dry_run=true")
     assert r.returncode == 0, r.stderr
     command = r.stdout.strip().splitlines()[-1]
-    assert "iscm_torchrl.train -m seed=0,1,2 agent=ddpg,icm,iscm,iscm_reg preset=smoke" in command
+    assert "iscm_torchrl.train -m seed=0,1,2 agent=ddpg,ddpg_enc,icm,iscm,iscm_reg preset=smoke" in command
     assert "resume=true" in command and not list(tmp_path.iterdir())
 
 
