@@ -104,10 +104,7 @@ class CuriosityDDPG(nn.Module):
         self.ddpg.set_keys(reward="intrinsic_reward" if stage == "pretrain" else "reward")
         self.target_updater = SoftUpdate(self.ddpg, tau=tau)  # (it copies the online critic into the target)
         if target_critic is not None:
-            source = TensorDict.from_module(target_critic)
-            with torch.no_grad():
-                for key, value in self.ddpg.target_value_network_params.items(True, True):
-                    value.copy_(source.get(key))
+            self.ddpg.target_value_network_params.data.update_(TensorDict.from_module(target_critic).data)
         groups = {"encoder": self.encoder, "curiosity": curiosity, "critic": modules.critic, "actor": modules.actor}
         self.optimizers = {name: torch.optim.RAdam(params, lr=lr, foreach=True) for name, m in groups.items()
                            if m is not None and (params := [p for p in m.parameters() if p.requires_grad])}
