@@ -1,7 +1,10 @@
-"""Checks of the trainer's command line and config: one clear line for each bad value.
+"""Checks of the commands' command lines and configs: one clear line for each bad value.
 
-They run before anything is created (no run directory, no env), so bad input never leaves a
-half-made run behind; ``iscm_torchrl.train`` prints ``error: <message>`` and exits with code 2.
+Types, unknown keys and the values an enum allows are the schema's (configs/schema.py): hydra
+refuses them when it composes, and :func:`check_composes` turns its message into one line. The
+checks here are what a schema cannot say: ranges, group options and sweeps, paths, CUDA. They run
+before anything is created (no run directory, no env), so bad input never leaves a half-made run
+behind; a command prints ``error: <message>`` and exits with code 2.
 """
 
 from __future__ import annotations
@@ -18,14 +21,14 @@ import torch
 
 from omegaconf import DictConfig
 
+import iscm_torchrl.configs  # noqa: F401  (registers the configs' types in hydra's ConfigStore)
+
 __all__ = ["ConfigError", "check_argv", "check_config", "check_output_file", "check_seed", "check_writable_dir",
            "exit_on_config_error", "run_checked", "GROUPS"]
 
 CONFIG_DIR = Path(__file__).with_name("configs")
 
 GROUPS = ("task", "agent", "preset")
-STAGES = ("all", "pretrain", "finetune", "eval")
-INITS = ("full", "pr")
 POSITIVE = ("pretrain_frames", "finetune_frames", "frames_per_batch", "batch_size", "buffer_size", "n_step",
             "update_every", "eval_every", "log_every", "eval_episodes", "checkpoint_every", "hidden")
 
@@ -62,11 +65,13 @@ SWEEP_FUNCTIONS = ("range(", "choice(", "interval(", "glob(", "tag(", "sort(", "
 
 
 def check_composes(argv: list[str], config_name: str) -> None:
-    """Compose ``config_name`` with the command line's overrides (a sweep's first value; hydra's own
-    ``hydra/...`` settings left to hydra) and raise ConfigError with hydra's message on one line."""
+    """Compose ``config_name`` with the command line's overrides and raise ConfigError with hydra's
+    message on one line. A sweep's comma list is composed value by value (the other keys at their
+    first value); sweep functions (``range(...)``) and hydra's own ``hydra/...`` settings are left
+    to hydra."""
     from hydra import compose, initialize_config_dir
 
-    overrides = []
+    fixed, sweeps = [], []
     for arg in argv:
         if arg.startswith("-") or arg.lstrip("+~").startswith(("hydra/", "hydra.")):
             continue
@@ -74,14 +79,29 @@ def check_composes(argv: list[str], config_name: str) -> None:
         if value.startswith(SWEEP_FUNCTIONS):
             continue
         if sep and "," in value and not value.startswith(("[", "{", "'", '"')):
-            value = value.split(",")[0]
-        overrides.append(f"{key}{sep}{value}")
-    try:
-        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-            compose(config_name, overrides=overrides)
-    except Exception as e:  # hydra's and omegaconf's errors: several lines, one meaning
-        message = " ".join(line.strip() for line in str(e).splitlines() if line.strip())
-        raise ConfigError(message or type(e).__name__) from None
+            sweeps.append([f"{key}={v}" for v in value.split(",")])
+        else:
+            fixed.append(arg)
+    firsts = [values[0] for values in sweeps]
+    variants = [fixed + firsts[:i] + [v] + firsts[i + 1:] for i, values in enumerate(sweeps) for v in values]
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        for overrides in variants or [fixed]:
+            try:
+                compose(config_name, overrides=overrides)
+            except Exception as e:  # hydra's and omegaconf's errors: several lines, one meaning
+                raise ConfigError(_one_line(e)) from None
+
+
+def _one_line(error: BaseException) -> str:
+    """Hydra's composition error in one line: omegaconf's message about the value (the cause of
+    hydra's "Error merging override"), after the key it names; else hydra's own message."""
+    cause = error.__cause__
+    if cause is not None and str(error).startswith("Error merging override"):
+        lines = [line.strip() for line in str(getattr(cause, "msg", None) or cause).splitlines() if line.strip()]
+        key = getattr(cause, "full_key", None)
+        if key and lines:
+            return f"{key}: {lines[0]}"
+    return " ".join(line.strip() for line in str(error).splitlines() if line.strip()) or type(error).__name__
 
 
 def _options(config_dir: Path, group: str) -> list[str]:
@@ -112,8 +132,9 @@ def check_output_file(path: Path, name: str, make_folder: bool = False) -> None:
     check_writable_dir(folder, f"{name}'s folder")
 
 
-def check_seed(seed: Any) -> None:
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+def check_seed(seed: int) -> None:
+    """Raise ConfigError for a negative seed (the schema has made it a whole number)."""
+    if seed < 0:
         raise ConfigError(f"seed must be a whole number >= 0, got {seed!r}")
 
 
@@ -134,48 +155,33 @@ def check_argv(argv: list[str], config_dir: Path) -> None:
                 raise ConfigError(f"unknown {key} {option!r}; allowed: {', '.join(allowed)}")
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def check_config(cfg: DictConfig) -> None:
-    """Check the composed config's values."""
+    """Check what the trainer's schema (configs/schema.py) cannot say: ranges, the CUDA a device
+    needs, optional packages, and how values fit together."""
     check_seed(cfg.seed)
-    if not isinstance(cfg.run_dir, str) or not cfg.run_dir.strip():
+    if not cfg.run_dir.strip():
         raise ConfigError(f"run_dir must be a directory path, got {cfg.run_dir!r}")
     if cfg.env.device not in (None, "cpu", "cuda") and not str(cfg.env.device).startswith("cuda:"):
         raise ConfigError(f"unknown env.device {cfg.env.device!r}; allowed: cpu, cuda, cuda:<n>, null")
     if cfg.env.device is not None and str(cfg.env.device).startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"env.device={cfg.env.device} needs CUDA, which this machine lacks; use env.device=cpu")
-    if cfg.threads is not None and (not isinstance(cfg.threads, int) or isinstance(cfg.threads, bool)
-                                    or cfg.threads < 1):
+    if cfg.threads is not None and cfg.threads < 1:
         raise ConfigError(f"threads must be a whole number >= 1 or null, got {cfg.threads!r}")
-    for key in ("gamma", "tau", "lr"):
-        if not _is_number(cfg.preset[key]):
-            raise ConfigError(f"preset.{key} must be a number, got {cfg.preset[key]!r}")
-    for key in ("alpha", "beta", "lam", "omega", "eps", "icm_scale", "loss_scale", "crossmodal_scale"):
-        if key in cfg.agent and not _is_number(cfg.agent[key]):
-            raise ConfigError(f"agent.{key} must be a number, got {cfg.agent[key]!r}")
-    if cfg.stage not in STAGES:
-        raise ConfigError(f"unknown stage {cfg.stage!r}; allowed: {', '.join(STAGES)}")
-    if cfg.init not in INITS:
-        raise ConfigError(f"unknown init {cfg.init!r}; allowed: {', '.join(INITS)}")
     if cfg.agent.curiosity == "none" and cfg.stage == "pretrain":
         raise ConfigError(f"agent={cfg.agent.name} has no pre-training; allowed stages: all, finetune, eval")
     for key in POSITIVE:
-        value = cfg.preset[key]
-        if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-            raise ConfigError(f"preset.{key} must be a positive whole number, got {value!r}")
-    if not isinstance(cfg.preset.init_random_frames, int) or cfg.preset.init_random_frames < 0:
+        if cfg.preset[key] <= 0:
+            raise ConfigError(f"preset.{key} must be a positive whole number, got {cfg.preset[key]!r}")
+    if cfg.preset.init_random_frames < 0:
         raise ConfigError(f"preset.init_random_frames must be a whole number >= 0, got "
                           f"{cfg.preset.init_random_frames!r}")
     for key in ("pretrain_frames", "finetune_frames"):
         if cfg.preset[key] % cfg.preset.frames_per_batch:
             raise ConfigError(f"preset.{key} ({cfg.preset[key]}) must be a multiple of preset.frames_per_batch "
                               f"({cfg.preset.frames_per_batch})")
-    if not isinstance(cfg.collector.workers, int) or cfg.collector.workers < 0:
-        raise ConfigError(f"collector.workers must be a whole number >= 0, got {cfg.collector.workers!r}")
     workers, fpb = cfg.collector.workers, cfg.preset.frames_per_batch
+    if workers < 0:
+        raise ConfigError(f"collector.workers must be a whole number >= 0, got {workers!r}")
     if workers > 0 and (fpb % workers or fpb // workers < cfg.preset.n_step):
         raise ConfigError(f"collector.workers={workers} splits preset.frames_per_batch={fpb} into one piece per "
                           f"worker, each at least preset.n_step={cfg.preset.n_step} frames: use a multiple of "
@@ -183,34 +189,35 @@ def check_config(cfg: DictConfig) -> None:
     for name, package in (("tensorboard", "tensorboard"), ("wandb", "wandb")):
         if cfg.logger[name] and importlib.util.find_spec(package) is None:
             raise ConfigError(f"logger.{name}=true needs the {package} package: pip install {package}")
-    if not isinstance(cfg.env.num_envs, int) or cfg.env.num_envs < 1:
+    if cfg.env.num_envs < 1:
         raise ConfigError(f"env.num_envs must be a whole number >= 1, got {cfg.env.num_envs!r}")
     if cfg.env.num_envs > 1 and not torch.cuda.is_available():
         raise ConfigError(f"env.num_envs={cfg.env.num_envs} needs ManiSkill's GPU simulator and CUDA, which this "
                           "machine lacks; use env.num_envs=1")
-    agent = cfg.agent
-    if agent.curiosity not in ("iscm", "icm", "none"):
-        raise ConfigError(f"unknown agent.curiosity {agent.curiosity!r}; allowed: iscm, icm, none")
-    choices = [("objective", ("code", "paper")), ("encoder_loss", ("curiosity", "critic", "none")),
-               ("finetune_encoder_loss", ("critic", "none"))]
-    for key, allowed in choices:
-        if key in agent and agent[key] not in allowed:
-            raise ConfigError(f"unknown agent.{key} {agent[key]!r}; allowed: {', '.join(allowed)}")
-    if cfg.preset.precision not in ("bf16", "fp32"):
-        raise ConfigError(f"unknown preset.precision {cfg.preset.precision!r}; allowed: bf16, fp32")
-    if agent.curiosity == "iscm" and agent.mode not in ("discriminator", "regressor"):
-        raise ConfigError(f"unknown agent.mode {agent.mode!r}; allowed: discriminator, regressor")
-    for key in ("alpha", "beta", "lam"):
-        if key in agent and not 0.0 <= agent[key] <= 1.0:
-            raise ConfigError(f"agent.{key} must be in [0, 1], got {agent[key]!r}")
-    for key in ("omega", "eps", "icm_scale", "loss_scale", "crossmodal_scale"):
-        if key in agent and not agent[key] > 0:
-            raise ConfigError(f"agent.{key} must be positive, got {agent[key]!r}")
+    _check_agent(cfg.agent)
     if not 0.0 < cfg.preset.gamma <= 1.0:
         raise ConfigError(f"preset.gamma must be in (0, 1], got {cfg.preset.gamma!r}")
     if not 0.0 < cfg.preset.tau <= 1.0:
         raise ConfigError(f"preset.tau must be in (0, 1], got {cfg.preset.tau!r}")
     if not cfg.preset.lr > 0:
         raise ConfigError(f"preset.lr must be positive, got {cfg.preset.lr!r}")
-    if cfg.preset.encoder not in ("paper", "lite"):
-        raise ConfigError(f"unknown preset.encoder {cfg.preset.encoder!r}; allowed: paper, lite")
+
+
+# The agent keys each kind of curiosity reads, with the range each must be in (the schema has them
+# all, null where an agent has no use for them).
+CURIOSITY_KEYS = {"icm": ("objective", "encoder_loss", "icm_scale", "loss_scale", "beta", "eps"),
+                  "iscm": ("objective", "encoder_loss", "icm_scale", "loss_scale", "beta", "eps", "mode",
+                           "crossmodal_scale", "omega", "alpha", "lam", "batch_mean_crossmodal")}
+UNIT_INTERVAL = ("alpha", "beta", "lam")
+POSITIVE_AGENT = ("omega", "eps", "icm_scale", "loss_scale", "crossmodal_scale")
+
+
+def _check_agent(agent: DictConfig) -> None:
+    for key in CURIOSITY_KEYS.get(str(agent.curiosity), ()):
+        value = agent[key]
+        if value is None:
+            raise ConfigError(f"agent.{key} is null; agent.curiosity={agent.curiosity} needs it")
+        if key in UNIT_INTERVAL and not 0.0 <= value <= 1.0:
+            raise ConfigError(f"agent.{key} must be in [0, 1], got {value!r}")
+        if key in POSITIVE_AGENT and not value > 0:
+            raise ConfigError(f"agent.{key} must be positive, got {value!r}")

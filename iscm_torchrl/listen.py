@@ -46,9 +46,7 @@ def _main(cfg: DictConfig) -> None:
     import imageio.v2 as imageio
 
     check_seed(cfg.seed)
-    if cfg.policy not in ("scripted", "random"):
-        raise ConfigError(f"unknown policy {cfg.policy!r}; allowed: scripted, random")
-    if not isinstance(cfg.out, str) or not cfg.out:
+    if not cfg.out:
         raise ConfigError(f"out must be a path prefix (it writes <out>.wav and <out>.png), got {cfg.out!r}")
     for suffix in (".wav", ".png"):
         check_output_file(Path(f"{cfg.out}{suffix}"), "out")

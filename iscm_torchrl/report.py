@@ -571,7 +571,7 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
 @exit_on_config_error
 def _main(cfg: DictConfig) -> None:
     command = f"python -m iscm_torchrl.report preset={cfg.preset.name}"
-    if not isinstance(cfg.bins, int) or cfg.bins < 1:
+    if cfg.bins < 1:
         raise ConfigError(f"bins must be a whole number of at least 1, got {cfg.bins!r}")
     check_writable_dir(Path(cfg.figures_dir), "figures_dir")
     check_output_file(Path(cfg.results), "results", make_folder=True)

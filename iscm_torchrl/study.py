@@ -72,13 +72,11 @@ def train_command(cfg: DictConfig) -> list[str]:
 
 def check_study(cfg: DictConfig) -> None:
     """Raise ConfigError naming a bad ``seeds`` or ``agents`` value and what is allowed."""
-    if not isinstance(cfg.seeds, int) or isinstance(cfg.seeds, bool) or cfg.seeds < 1:
+    if cfg.seeds < 1:
         raise ConfigError(f"seeds must be a whole number of at least 1, got {cfg.seeds!r}")
-    if isinstance(cfg.agents, str):
-        raise ConfigError(f"agents must be a list such as agents=[{cfg.agents}], got the string {cfg.agents!r}")
     for key in ("root", "results"):
         check_writable_dir(Path(cfg[key]), key)
-    if not isinstance(cfg.jobs, int) or isinstance(cfg.jobs, bool) or cfg.jobs < 1:
+    if cfg.jobs < 1:
         raise ConfigError(f"jobs must be a whole number of at least 1, got {cfg.jobs!r}")
     unknown = [a for a in cfg.agents if a not in AGENT_STAGES]
     if unknown or not cfg.agents:

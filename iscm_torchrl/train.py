@@ -44,8 +44,9 @@ from omegaconf import DictConfig, OmegaConf
 from iscm_torchrl import checkpoint
 from iscm_torchrl.config_check import (CONFIG_DIR, ConfigError, check_config, check_writable_dir, exit_on_config_error,
                                        run_checked)
+from iscm_torchrl.configs.schema import StageName, TaskConfig
 
-STAGE_NAMES = ("pretrain", "finetune_full", "finetune_pr", "finetune_scratch")
+STAGE_NAMES = tuple(s.value for s in StageName)  # in this order: a stage's seed offset is its index
 # What the replay buffer keeps of each transition: what the update reads, and the episode signals.
 REPLAY_KEYS = ("pixels", "action", "spectrogram", ("next", "pixels"), ("next", "reward"),
                ("next", "done"), ("next", "terminated"), ("next", "truncated"))
@@ -222,7 +223,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
             "frames": counters["frames"], "counters": counters, "updater": updater.state_dict(),
             "optimizer": updater.optimizer_state_dict(), "modules": modules_state, "rng": checkpoint.rng_state(),
             "augment_rng": updater.generator.get_state(),
-            "config": OmegaConf.to_container(cfg, resolve=True), "summary": summary,
+            "config": OmegaConf.to_container(cfg, resolve=True, enum_to_str=True), "summary": summary,
         }, rb if summary is None else None)
 
     remaining = total - counters["frames"]
@@ -491,8 +492,8 @@ def load_acting_policy(snapshot: Path, preset: DictConfig, env):
 
 
 def task_config(name: str) -> DictConfig:
-    """The task group's config ``configs/task/<name>.yaml`` (``env_id``, ``control_mode``...)."""
-    return OmegaConf.load(CONFIG_DIR / "task" / f"{name}.yaml")
+    """The task group's config ``configs/task/<name>.yaml`` (``env_id``, ``control_mode``...), typed."""
+    return OmegaConf.merge(OmegaConf.structured(TaskConfig), OmegaConf.load(CONFIG_DIR / "task" / f"{name}.yaml"))
 
 
 def _check_rendering() -> None:

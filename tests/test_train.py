@@ -115,7 +115,7 @@ def test_resume_after_sigkill(tmp_path):
     (["preset.pretrain_frames=0"], "preset.pretrain_frames must be a positive whole number, got 0"),
     (["preset.finetune_frames=-50"], "preset.finetune_frames must be a positive whole number, got -50"),
     (["stage=finetune"], "stage=finetune needs a pre-training snapshot"),
-    (["stage=warmup"], "unknown stage 'warmup'; allowed: all, pretrain, finetune, eval"),
+    (["stage=warmup"], "stage: Invalid value 'warmup', expected one of [all, pretrain, finetune, eval]"),
     (["env.num_envs=0"], "env.num_envs must be a whole number >= 1, got 0"),
     (["agent.lam=1.5"], "agent.lam must be in [0, 1], got 1.5"),
     (["preset.lr=-1"], "preset.lr must be positive, got -1"),

@@ -1,5 +1,6 @@
 # python -m iscm_torchrl.train task=push_out_three agent=iscm preset=cpu stage=all seed=0
 defaults:
+  - train_schema               # the types (configs/schema.py)
   - task: push_out_three       # pre-training task (with sound)
   - agent: iscm                # iscm | iscm_reg | icm | ddpg
   - preset: cpu                # smoke (a minute) | cpu (about an hour here) | paper (GPU)

@@ -1,5 +1,6 @@
 # python -m iscm_torchrl.demo task=push_out_three seed=0
 defaults:
+  - demo_schema                # the types (configs/schema.py)
   - task: push_out_three
   - _self_
   - override hydra/job_logging: disabled

@@ -1,5 +1,6 @@
 # python -m iscm_torchrl.listen task=push_out_three seed=0 [policy=random] [out=listen]
 defaults:
+  - listen_schema              # the types (configs/schema.py)
   - task: push_out_three
   - _self_
   - override hydra/job_logging: disabled

@@ -1,5 +1,6 @@
 # python -m iscm_torchrl.record run=runs/study/study/iscm/seed0 [stage=finetune_pr] [task=push_out_three]
 defaults:
+  - record_schema              # the types (configs/schema.py)
   - task: null                 # default: the run's fine-tuning task
   - _self_
   - override hydra/job_logging: disabled

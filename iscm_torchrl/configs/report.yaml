@@ -1,5 +1,6 @@
 # python -m iscm_torchrl.report preset=study
 defaults:
+  - report_schema              # the types (configs/schema.py)
   - preset: study              # the study's preset: its runs are <root>/<preset>/...
   - _self_
   - override hydra/job_logging: disabled

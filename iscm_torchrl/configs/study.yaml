@@ -1,5 +1,6 @@
 # python -m iscm_torchrl.study preset=study seeds=5
 defaults:
+  - study_schema               # the types (configs/schema.py)
   - preset: cpu                      # smoke | cpu | paper (the trainer's presets)
   - task: push_out_three             # pre-training task
   - _self_

@@ -7,6 +7,18 @@ agent:
   name: ddpg
   curiosity: none
   finetune_encoder_loss: none
+  objective: null
+  encoder_loss: null
+  icm_scale: null
+  loss_scale: null
+  beta: null
+  eps: null
+  mode: null
+  crossmodal_scale: null
+  omega: null
+  alpha: null
+  lam: null
+  batch_mean_crossmodal: null
 preset:
   name: smoke
   encoder: lite
@@ -31,7 +43,7 @@ stage: all
 init: full
 finetune_task: push_out_ceramic
 seed: 1
-run_dir: /tmp/pytest-of-root/pytest-17/test_study_runs_each_seed_then0/smoke/ddpg/seed1
+run_dir: /tmp/pytest-of-root/pytest-22/test_study_runs_each_seed_then0/smoke/ddpg/seed1
 resume: true
 snapshot: null
 export_dir: results/smoke/ddpg/seed1

@@ -1,0 +1,257 @@
+"""The typed schema of every command's config (hydra structured configs), registered in hydra's ConfigStore.
+
+The values and their comments stay in the YAML files beside this module; the dataclasses say each
+key's type, and the enums the values a key allows. Hydra merges each YAML file into its schema
+when it composes a config, so an unknown key, a value of the wrong type (``seed=abc``,
+``preset.gamma=abc``) or a value outside an enum (``stage=train``) is refused before the command
+runs, in hydra's words. What a schema cannot say (ranges, files that exist, CUDA) is checked by
+hand in :mod:`iscm_torchrl.config_check`.
+
+Each primary YAML file names its schema first in its defaults list (``- train_schema``); the
+enums are ``StrEnum`` s, so a composed value compares and prints as its string.
+"""
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any, List, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+__all__ = ["AgentConfig", "ListenConfig", "DemoConfig", "PresetConfig", "RecordConfig", "ReportConfig",
+           "StudyConfig", "TaskConfig", "TrainConfig"]
+
+
+class Stage(StrEnum):
+    all = "all"
+    pretrain = "pretrain"
+    finetune = "finetune"
+    eval = "eval"
+
+
+class Init(StrEnum):
+    full = "full"
+    pr = "pr"
+
+
+class Curiosity(StrEnum):
+    iscm = "iscm"
+    icm = "icm"
+    none = "none"
+
+
+class Objective(StrEnum):
+    code = "code"
+    paper = "paper"
+
+
+class EncoderLoss(StrEnum):
+    curiosity = "curiosity"
+    critic = "critic"
+    none = "none"
+
+
+class FinetuneEncoderLoss(StrEnum):
+    critic = "critic"
+    none = "none"
+
+
+class CrossmodalMode(StrEnum):
+    discriminator = "discriminator"
+    regressor = "regressor"
+
+
+class EncoderSize(StrEnum):
+    paper = "paper"
+    lite = "lite"
+
+
+class Precision(StrEnum):
+    bf16 = "bf16"
+    fp32 = "fp32"
+
+
+class ListenPolicy(StrEnum):
+    scripted = "scripted"
+    random = "random"
+
+
+class StageName(StrEnum):
+    """A trained stage: the name of its checkpoints, logs and summary entry. The order is the
+    trainer's: a stage's env seed is ``seed + 1000 * index``."""
+
+    pretrain = "pretrain"
+    finetune_full = "finetune_full"
+    finetune_pr = "finetune_pr"
+    finetune_scratch = "finetune_scratch"
+
+
+@dataclass
+class TaskConfig:
+    """A ``task/`` option: the ManiSkill env id, its control mode and episode length (steps)."""
+
+    name: str = MISSING
+    env_id: str = MISSING
+    control_mode: str = MISSING
+    max_episode_steps: int = MISSING
+
+
+@dataclass
+class AgentConfig:
+    """An ``agent/`` option. The curiosity keys (``objective`` ... ``batch_mean_crossmodal``) are null
+    for agents without curiosity; the crossmodal ones for ICM."""
+
+    name: str = MISSING
+    curiosity: Curiosity = MISSING
+    finetune_encoder_loss: FinetuneEncoderLoss = MISSING
+    objective: Optional[Objective] = None
+    encoder_loss: Optional[EncoderLoss] = None
+    icm_scale: Optional[float] = None
+    loss_scale: Optional[float] = None
+    beta: Optional[float] = None
+    eps: Optional[float] = None
+    mode: Optional[CrossmodalMode] = None
+    crossmodal_scale: Optional[float] = None
+    omega: Optional[float] = None
+    alpha: Optional[float] = None
+    lam: Optional[float] = None
+    batch_mean_crossmodal: Optional[bool] = None
+
+
+@dataclass
+class PresetConfig:
+    """A ``preset/`` option: network sizes, frame counts (env steps), the update's hyperparameters."""
+
+    name: str = MISSING
+    encoder: EncoderSize = MISSING
+    hidden: int = MISSING
+    pretrain_frames: int = MISSING
+    finetune_frames: int = MISSING
+    init_random_frames: int = MISSING
+    frames_per_batch: int = MISSING
+    update_every: int = MISSING
+    batch_size: int = MISSING
+    buffer_size: int = MISSING
+    n_step: int = MISSING
+    gamma: float = MISSING
+    tau: float = MISSING
+    lr: float = MISSING
+    eval_every: int = MISSING
+    log_every: int = MISSING
+    eval_episodes: int = MISSING
+    checkpoint_every: int = MISSING
+    precision: Precision = MISSING
+
+
+@dataclass
+class LoggerConfig:
+    tensorboard: bool = MISSING
+    wandb: bool = MISSING
+
+
+@dataclass
+class CollectorConfig:
+    workers: int = MISSING
+
+
+@dataclass
+class EnvConfig:
+    num_envs: int = MISSING
+    device: Optional[str] = MISSING
+
+
+@dataclass
+class TrainConfig:
+    """``python -m iscm_torchrl.train`` (configs/config.yaml)."""
+
+    task: TaskConfig = MISSING
+    agent: AgentConfig = MISSING
+    preset: PresetConfig = MISSING
+    stage: Stage = MISSING
+    init: Init = MISSING
+    finetune_task: str = MISSING
+    seed: int = MISSING
+    run_dir: str = MISSING
+    resume: bool = MISSING
+    snapshot: Optional[str] = MISSING
+    export_dir: Optional[str] = MISSING
+    threads: Optional[int] = MISSING
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    progress: bool = MISSING
+
+
+@dataclass
+class StudyConfig:
+    """``python -m iscm_torchrl.study`` (configs/study.yaml)."""
+
+    preset: PresetConfig = MISSING
+    task: TaskConfig = MISSING
+    seeds: int = MISSING
+    agents: List[str] = MISSING
+    finetune_task: str = MISSING
+    root: str = MISSING
+    results: str = MISSING
+    jobs: int = MISSING
+    progress: bool = MISSING
+    dry_run: bool = MISSING
+
+
+@dataclass
+class ReportConfig:
+    """``python -m iscm_torchrl.report`` (configs/report.yaml)."""
+
+    preset: PresetConfig = MISSING
+    root: str = MISSING
+    notes: str = MISSING
+    figures_dir: str = MISSING
+    results: str = MISSING
+    bins: int = MISSING
+
+
+@dataclass
+class RecordConfig:
+    """``python -m iscm_torchrl.record`` (configs/record.yaml)."""
+
+    task: Optional[TaskConfig] = None
+    run: Optional[str] = MISSING
+    stage: StageName = MISSING
+    seed: int = MISSING
+    episodes: int = MISSING
+    out: Optional[str] = MISSING
+    size: int = MISSING
+    spectrogram_steps: int = MISSING
+
+
+@dataclass
+class DemoConfig:
+    """``python -m iscm_torchrl.demo`` (configs/demo.yaml)."""
+
+    task: TaskConfig = MISSING
+    seed: int = MISSING
+    frames_png: str = MISSING
+
+
+@dataclass
+class ListenConfig:
+    """``python -m iscm_torchrl.listen`` (configs/listen.yaml)."""
+
+    task: TaskConfig = MISSING
+    seed: int = MISSING
+    policy: ListenPolicy = MISSING
+    out: str = MISSING
+
+
+SCHEMAS: dict[str, Any] = {"train_schema": TrainConfig, "study_schema": StudyConfig, "report_schema": ReportConfig,
+                           "record_schema": RecordConfig, "demo_schema": DemoConfig, "listen_schema": ListenConfig}
+
+
+def register() -> None:
+    """Store each command's schema in hydra's ConfigStore (idempotent), as ``<command>_schema``."""
+    store = ConfigStore.instance()
+    for name, node in SCHEMAS.items():
+        store.store(name=name, node=node)
+
+
+register()

@@ -1,0 +1,86 @@
+"""Every command's config is typed by its schema (iscm_torchrl/configs/schema.py): each YAML option
+composes into its dataclass, enums hold the values their keys allow, and typed values arrive typed."""
+
+import pytest
+from hydra import compose, initialize_config_module
+from omegaconf import OmegaConf
+
+from iscm_torchrl.config_check import CONFIG_DIR
+from iscm_torchrl.configs import schema
+
+COMMANDS = {"config": schema.TrainConfig, "study": schema.StudyConfig, "report": schema.ReportConfig,
+            "record": schema.RecordConfig, "demo": schema.DemoConfig, "listen": schema.ListenConfig}
+
+
+def options(group):
+    return sorted(p.stem for p in (CONFIG_DIR / group).glob("*.yaml"))
+
+
+@pytest.mark.parametrize("name, node", COMMANDS.items())
+def test_each_command_composes_into_its_schema(name, node):
+    with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        cfg = compose(name)
+    assert OmegaConf.get_type(cfg) is node
+    assert not OmegaConf.missing_keys(cfg), f"{name}.yaml leaves keys without a value"
+
+
+@pytest.mark.parametrize("group, node", [("task", schema.TaskConfig), ("agent", schema.AgentConfig),
+                                         ("preset", schema.PresetConfig)])
+def test_every_group_option_fills_its_schema(group, node):
+    with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        for option in options(group):
+            cfg = compose("config", overrides=[f"{group}={option}"])
+            assert OmegaConf.get_type(cfg[group]) is node, option
+            missing = [k for k in OmegaConf.missing_keys(cfg) if k.startswith(f"{group}.")]
+            assert not missing, f"{group}/{option}.yaml lacks {missing}"
+
+
+def test_curiosity_keys_are_set_exactly_where_the_agent_uses_them():
+    """ICM sets its six keys and no crossmodal one; ISCM all twelve; DDPG none (null)."""
+    from iscm_torchrl.config_check import CURIOSITY_KEYS
+
+    all_keys = CURIOSITY_KEYS["iscm"]
+    with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        for option in options("agent"):
+            agent = compose("config", overrides=[f"agent={option}"]).agent
+            used = CURIOSITY_KEYS.get(str(agent.curiosity), ())
+            assert [k for k in all_keys if agent[k] is not None] == list(used), option
+
+
+def test_values_arrive_typed_and_enums_compare_as_their_strings():
+    with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        cfg = compose("config", overrides=["seed=7", "preset.gamma=1", "stage=pretrain", "agent=iscm_reg"])
+    assert cfg.seed == 7 and type(cfg.seed) is int
+    assert cfg.preset.gamma == 1.0 and type(cfg.preset.gamma) is float  # "1" given, a float kept
+    assert cfg.stage is schema.Stage.pretrain and cfg.stage == "pretrain" and f"{cfg.stage}" == "pretrain"
+    assert cfg.agent.mode == "regressor" and str(cfg.agent.mode) == "regressor"
+    saved = OmegaConf.to_yaml(cfg)
+    assert "stage: pretrain" in saved and "mode: regressor" in saved  # run_dir/config.yaml reads as before
+
+
+@pytest.mark.parametrize("override, words", [
+    ("seed=abc", "could not be converted to Integer"),
+    ("preset.lr=fast", "could not be converted to Float"),
+    ("stage=train", "expected one of [all, pretrain, finetune, eval]"),
+    ("init=half", "expected one of [full, pr]"),
+    ("preset.encoder=big", "expected one of [paper, lite]"),
+    ("agent.encoder_loss=actor", "expected one of [curiosity, critic, none]"),
+    ("agent.mode=classifier", "expected one of [discriminator, regressor]"),
+    ("progress=sometimes", "is not a valid bool"),
+    ("env.num_envs=2.5", "could not be converted to Integer"),
+])
+def test_the_schema_refuses_wrong_types_and_values_outside_its_sets(override, words):
+    from iscm_torchrl.config_check import ConfigError, check_composes
+
+    with pytest.raises(ConfigError) as e:
+        check_composes([override], "config")
+    key = override.split("=")[0]
+    assert str(e.value).startswith(f"{key}: ") and words in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_sweep_is_checked_value_by_value():
+    from iscm_torchrl.config_check import ConfigError, check_composes
+
+    check_composes(["seed=0,1", "agent=ddpg,icm"], "config")
+    with pytest.raises(ConfigError, match="seed: Value 'x'"):
+        check_composes(["agent=ddpg,icm", "seed=0,1,x"], "config")
