@@ -1,7 +1,7 @@
 """Checkpoints written atomically, with the random-number states a resumed run needs.
 
 A checkpoint is ``<name>.pt`` (models, optimizer, target networks, counters, RNG states, the
-replay buffer's length and write cursor), written to a temporary file and renamed over the old
+replay buffer's length, write cursor and the transitions its n-step transform holds back), written to a temporary file and renamed over the old
 one. The replay buffer itself lives on disk in ``<name>.replay/`` (TorchRL's
 ``LazyMemmapStorage``, see :func:`replay_dir`): each transition is written there once, when it is
 added, so a checkpoint writes only the buffer's small metadata, never its contents again. A resumed
@@ -20,7 +20,14 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["save_atomic", "load", "rng_state", "set_rng_state", "replay_dir"]
+__all__ = ["save_atomic", "load", "rng_state", "seed_all", "set_rng_state", "replay_dir"]
+
+
+def seed_all(seed: int) -> None:
+    """Seed Python's, numpy's and torch's global generators (a stage's start)."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
 
 
 def rng_state() -> dict[str, Any]:
@@ -49,7 +56,8 @@ def save_atomic(path: Path, state: dict[str, Any], replay_buffer=None) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     if replay_buffer is not None:
         replay_buffer.dumps(replay_dir(path))  # in place: the memory-mapped storage is only refreshed
-        state = {**state, "replay": {"len": len(replay_buffer._storage), "writer": replay_buffer._writer.state_dict()}}
+        state = {**state, "replay": {"len": len(replay_buffer._storage), "writer": replay_buffer._writer.state_dict(),
+                                     "n_step_pending": [t._buffer for t in _n_step(replay_buffer)]}}
     tmp = path.with_name(path.name + ".tmp")
     torch.save(state, tmp)
     os.replace(tmp, path)
@@ -62,4 +70,14 @@ def load(path: Path, replay_buffer=None) -> dict[str, Any]:
         replay_buffer.loads(replay_dir(path))
         replay_buffer._storage._len = state["replay"]["len"]
         replay_buffer._writer.load_state_dict(state["replay"]["writer"])
+        for t, pending in zip(_n_step(replay_buffer), state["replay"].get("n_step_pending", [])):
+            t._buffer = pending
     return state
+
+
+def _n_step(replay_buffer) -> list:
+    """The buffer's n-step transforms: each holds its last n transitions back (``_buffer``: TorchRL
+    has no state API for it) until the next ones give their n-step returns."""
+    from torchrl.envs import MultiStepTransform
+
+    return [t for t in replay_buffer.transform if isinstance(t, MultiStepTransform)]

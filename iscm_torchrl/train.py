@@ -160,10 +160,12 @@ def evaluate(env, policy, episodes: int) -> tuple[float, float]:
 
 def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None) -> dict[str, Any]:
     """Pre-train or fine-tune one model; returns its summary. Resumes from its checkpoint."""
+    from tensordict.nn import TensorDictModule, TensorDictSequential
     from torchrl.collectors import Collector, MultiSyncCollector
     from tqdm import tqdm
 
     from iscm_torchrl.exploration import EpisodeStats
+    from iscm_torchrl.resume import ActionReplay, Replay, can_replay, replay_eval_resets
     from iscm_torchrl.networks import make_agent_modules
     from iscm_torchrl.objectives import CuriosityDDPG
 
@@ -177,7 +179,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     total = int(p.pretrain_frames if pretrain else p.finetune_frames)
     seed = int(cfg.seed) + STAGE_NAMES.index(stage) * 1000
 
-    torch.manual_seed(seed)
+    checkpoint.seed_all(seed)
     env = build_env(cfg, task, sound=pretrain, seed=seed)
     action_dim = env.action_spec.shape[-1]
     modules = make_agent_modules(action_dim, p.encoder, in_channels=env.observation_spec["pixels"].shape[-3],
@@ -200,16 +202,23 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1, storage_dir=checkpoint.replay_dir(ckpt_path) / "storage",
                              device=device)
     counters = {"frames": 0, "updates": 0, "evals": []}
+    metrics: list = []  # the updates since the last log line
+    state = None
     if cfg.resume and ckpt_path.exists():
         state = checkpoint.load(ckpt_path, rb)
         updater.load_state_dict(state["updater"])
         updater.load_optimizer_state_dict(state["optimizer"])
-        counters = state["counters"]
-        checkpoint.set_rng_state(state["rng"])
+        counters, metrics = state["counters"], state.get("metrics", [])
         updater.generator.set_state(state["augment_rng"])
         truncate_csv_logs(run_dir, stage, counters["frames"])
     elif cfg.resume:  # killed before its first checkpoint: it starts over, so do its logs
         truncate_csv_logs(run_dir, stage, 0)
+    # A resumed stage replays its recorded frames to rebuild the live env (iscm_torchrl.resume);
+    # the random states are the checkpoint's once it has caught up (before that, where it can't).
+    replay = Replay(rb) if state is not None else None
+    if replay is not None and not can_replay(counters["frames"], replay, cfg.collector.workers, cfg.env.num_envs):
+        replay = None
+        checkpoint.set_rng_state(state["rng"])
     loggers = build_loggers(cfg, run_dir, stage)
 
     def log(name: str, value: float) -> None:
@@ -222,30 +231,38 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
         checkpoint.save_atomic(path, {
             "frames": counters["frames"], "counters": counters, "updater": updater.state_dict(),
             "optimizer": updater.optimizer_state_dict(), "modules": modules_state, "rng": checkpoint.rng_state(),
-            "augment_rng": updater.generator.get_state(),
+            "augment_rng": updater.generator.get_state(), "metrics": metrics,
             "config": OmegaConf.to_container(cfg, resolve=True, enum_to_str=True), "summary": summary,
         }, rb if summary is None else None)
 
     remaining = total - counters["frames"]
     eval_env = build_env(cfg, task, sound=False, seed=seed + 500)
     if remaining > 0:
-        # A resumed stage restarts its episodes: the seed moves on with the frames already done.
-        env.set_seed(seed + counters["frames"])
-        kwargs = dict(frames_per_batch=int(p.frames_per_batch), total_frames=remaining,
-                      init_random_frames=max(0, int(p.init_random_frames) - counters["frames"]),
-                      auto_register_policy_transforms=False)
+        init_random, acting, action_replay = int(p.init_random_frames), policy, None
+        if replay is not None:  # the collector runs the stage from its first frame again
+            replay_eval_resets(eval_env, len(counters["evals"]), int(p.eval_episodes))
+            action_replay = ActionReplay()
+            acting = TensorDictSequential(policy, TensorDictModule(action_replay, in_keys=["action"],
+                                                                   out_keys=["action"]))
+            kwargs = dict(total_frames=total, init_random_frames=init_random)
+        else:  # a fresh start, or a resume that can't replay: new episodes, the seed moved on
+            kwargs = dict(total_frames=remaining, init_random_frames=max(0, init_random - counters["frames"]))
+        kwargs.update(frames_per_batch=int(p.frames_per_batch), auto_register_policy_transforms=False)
+        start = 0 if replay is not None else counters["frames"]
+        env.set_seed(seed + start)
         if cfg.collector.workers > 0:
             env.close()
-            make = _EnvFactory(cfg, task, pretrain, seed + counters["frames"])
-            collector = MultiSyncCollector([make] * int(cfg.collector.workers), policy, **kwargs)
-            collector.set_seed(seed + counters["frames"])  # a different seed for each worker
+            make = _EnvFactory(cfg, task, pretrain, seed + start)
+            collector = MultiSyncCollector([make] * int(cfg.collector.workers), acting, **kwargs)
+            collector.set_seed(seed + start)  # a different seed for each worker
         else:
-            collector = Collector(env, policy, **kwargs)
+            collector = Collector(env, acting, **kwargs)
+        if action_replay is not None:  # the policy's frames: those after the random ones
+            action_replay.start(replay.actions()[init_random:])
         bar = tqdm(total=total, initial=counters["frames"], desc=stage, disable=not cfg.progress, unit="frames")
         t0, f0 = time.perf_counter(), counters["frames"]
         timing = counters.setdefault("seconds", {"collect": 0.0, "update": 0.0, "eval": 0.0, "checkpoint": 0.0})
         episode_stats = EpisodeStats()
-        metrics: list = []  # the updates since the last log line
 
         def crossed(every: int) -> bool:
             """Whether this batch's frames crossed a multiple of ``every``."""
@@ -254,6 +271,14 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
         try:
             tick = time.perf_counter()
             for data in collector:
+                if replay is not None and replay.pending:
+                    replay.check(data)
+                    episode_stats.update(data)  # the open episode's statistics (the finished ones are logged)
+                    if not replay.pending:  # caught up with the checkpoint
+                        checkpoint.set_rng_state(state["rng"])
+                        timing["replay"] = timing.get("replay", 0.0) + time.perf_counter() - tick
+                        t0 = tick = time.perf_counter()
+                    continue
                 timing["collect"] += time.perf_counter() - tick
                 if data.ndim > 2:  # MultiSyncCollector: [workers, envs, time] -> [workers * envs, time]
                     data = data.flatten(0, -2)
