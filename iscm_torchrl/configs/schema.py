@@ -22,68 +22,20 @@ __all__ = ["AgentConfig", "ListenConfig", "DemoConfig", "PresetConfig", "RecordC
            "StudyConfig", "TaskConfig", "TrainConfig"]
 
 
-class Stage(StrEnum):
-    all = "all"
-    pretrain = "pretrain"
-    finetune = "finetune"
-    eval = "eval"
-
-
-class Init(StrEnum):
-    full = "full"
-    pr = "pr"
-
-
-class Curiosity(StrEnum):
-    iscm = "iscm"
-    icm = "icm"
-    none = "none"
-
-
-class Objective(StrEnum):
-    code = "code"
-    paper = "paper"
-
-
-class EncoderLoss(StrEnum):
-    curiosity = "curiosity"
-    critic = "critic"
-    none = "none"
-
-
-class FinetuneEncoderLoss(StrEnum):
-    critic = "critic"
-    none = "none"
-
-
-class CrossmodalMode(StrEnum):
-    discriminator = "discriminator"
-    regressor = "regressor"
-
-
-class EncoderSize(StrEnum):
-    paper = "paper"
-    lite = "lite"
-
-
-class Precision(StrEnum):
-    bf16 = "bf16"
-    fp32 = "fp32"
-
-
-class ListenPolicy(StrEnum):
-    scripted = "scripted"
-    random = "random"
-
-
-class StageName(StrEnum):
-    """A trained stage: the name of its checkpoints, logs and summary entry. The order is the
-    trainer's: a stage's env seed is ``seed + 1000 * index``."""
-
-    pretrain = "pretrain"
-    finetune_full = "finetune_full"
-    finetune_pr = "finetune_pr"
-    finetune_scratch = "finetune_scratch"
+# The values a key allows (hydra refuses the rest). Each member's value is its name.
+Stage = StrEnum("Stage", "all pretrain finetune eval", module=__name__)
+Init = StrEnum("Init", "full pr", module=__name__)
+Curiosity = StrEnum("Curiosity", "iscm icm none", module=__name__)
+Objective = StrEnum("Objective", "code paper", module=__name__)
+EncoderLoss = StrEnum("EncoderLoss", "curiosity critic none", module=__name__)
+FinetuneEncoderLoss = StrEnum("FinetuneEncoderLoss", "critic none", module=__name__)
+CrossmodalMode = StrEnum("CrossmodalMode", "discriminator regressor", module=__name__)
+EncoderSize = StrEnum("EncoderSize", "paper lite", module=__name__)
+Precision = StrEnum("Precision", "bf16 fp32", module=__name__)
+ListenPolicy = StrEnum("ListenPolicy", "scripted random", module=__name__)
+# A trained stage: the name of its checkpoints, logs and summary entry. The order is the trainer's:
+# a stage's env seed is ``seed + 1000 * index``.
+StageName = StrEnum("StageName", "pretrain finetune_full finetune_pr finetune_scratch", module=__name__)
 
 
 @dataclass
