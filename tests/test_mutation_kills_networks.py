@@ -175,3 +175,15 @@ def test_agent_modules_wire_pixels_features_action_and_q_keys():
     small = make_agent_modules(2, "lite", in_channels=3, image_size=36, hidden=8)
     assert small.encoder.module.convnet[0].in_channels == 3 and small.feature_dim == 32 * 1 * 1
     assert math.isclose(small.critic.module.q1[0].in_features, 50 + 2)
+
+
+def test_defaults_are_the_cpu_presets_lite_encoder_on_84px_9_channels_pad_4_and_1024_wide_critic():
+    """Encoder() is the lite encoder (1,568 features) on 9x84x84; RandomShift() pads 4 pixels (the
+    reference's); make_agent_modules(A) builds that encoder and a critic whose both heads are 1024 wide."""
+    assert Encoder().out_dim == 1568 and Encoder().convnet[0].in_channels == 9
+    assert RandomShift().pad == 4
+    torch.manual_seed(0)
+    m = make_agent_modules(4)
+    assert m.feature_dim == 1568 and m.encoder.module.convnet[0].in_channels == 9
+    assert m.critic.module.q1[0].out_features == m.critic.module.q2[0].out_features == 1024
+    assert m.actor.module.policy[0].out_features == 1024

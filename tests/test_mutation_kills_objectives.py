@@ -224,3 +224,14 @@ def test_constructor_refuses_a_curiosity_loss_in_finetuning_and_names_the_allowe
     up = CuriosityDDPG(modules, None, stage="finetune")
     assert (up.stage, up.encoder_loss, up.precision) == ("finetune", "none", "fp32")
     assert CuriosityDDPG(make_agent_modules(A, "lite", hidden=8), ICMLoss(1568, A, hidden=8)).encoder_loss == "curiosity"
+
+
+def test_a_pretraining_update_reports_its_losses_reward_and_diagnostics_under_their_logged_names():
+    """The keys CuriosityDDPG returns are the CSV names the trainer logs (``train/<key>``) and the
+    report reads: the losses, the intrinsic reward (mean and by sound), the Q and saturation diagnostics."""
+    updater = agent("pretrain", "iscm")
+    out = updater(pixel_batch())
+    expected = {"loss_value", "loss_actor", "intrinsic_reward", "intrinsic_reward_sound", "intrinsic_reward_silent",
+                "q_value", "action_saturation"}
+    assert expected <= set(out.keys()), sorted(out.keys())
+    assert torch.isfinite(out["intrinsic_reward"]) and out["intrinsic_reward"].ndim == 0
