@@ -19,18 +19,18 @@ SR, T, S = 16000, 800, 5
 W = T // S  # samples per substep window
 
 
-def inputs(n=1, c=1, impulse=None, partner=0, material="metal", scrape=0.0, distance=0.8, substep=0):
-    """Impulse-key tensors for n envs and c cubes with one impact in ``substep``."""
-    imp = torch.zeros(n, c, S)
+def inputs(n=1, c=1, impulse=None, partner=0, material="metal", scrape=0.0, distance=0.8, substep=0, s=S):
+    """Impulse-key tensors for n envs and c cubes over ``s`` substeps with one impact in ``substep``."""
+    imp = torch.zeros(n, c, s)
     if impulse is not None:
         imp[..., substep] = impulse
     part = torch.where(imp > 0, partner, 0).long()
-    return (imp, part, torch.full((n, c, S), float(scrape)), torch.full((n, c), material_id(material)),
+    return (imp, part, torch.full((n, c, s), float(scrape)), torch.full((n, c), material_id(material)),
             torch.full((n, c), float(distance)))
 
 
-def quiet():
-    return ImpactAudio(SR, 20, noise_floor_dbfs=None)
+def quiet(**kw):
+    return ImpactAudio(SR, 20, noise_floor_dbfs=None, **kw)
 
 
 def ring(material, steps=8, impulse=1.0):

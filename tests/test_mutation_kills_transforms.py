@@ -4,6 +4,7 @@ Written to kill the mutants that survived ``mutmut run`` (docs/testing.md). Each
 (well under a second) and seeded.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -12,28 +13,18 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Composite, Unbounded
 
-from iscm_torchrl.materials import MATERIALS, get_material, material_id
+from iscm_torchrl.materials import MATERIALS, get_material
 from iscm_torchrl.objectives import RandomAudioEncoder
 from iscm_torchrl.transforms import ImpactAudio, SoundEvent, Spectrogram, sound_transforms
 from iscm_torchrl.transforms._backend import NUMPY_MAX_BATCH, backend, namespace, to_tensor, view
 
-SR, T = 16000, 800
+from .test_audio import SR, T, quiet
+from .test_audio import inputs as audio_inputs
+
 # Modes in ImpactAudio's bank: K modes for every material (as a cube) plus the table and the robot.
 K = len(get_material("metal").mode_frequencies(0.045))
 M = (len(MATERIALS) + 2) * K
-
-
-def inputs(n=1, c=1, s=5, impulse=None, material="metal", scrape=0.0, distance=0.8, substep=0, partner=1):
-    imp = torch.zeros(n, c, s)
-    if impulse is not None:
-        imp[..., substep] = impulse
-    part = torch.where(imp > 0, partner, 0).long()
-    return (imp, part, torch.full((n, c, s), float(scrape)), torch.full((n, c), material_id(material)),
-            torch.full((n, c), float(distance)))
-
-
-def quiet(**kw):
-    return ImpactAudio(SR, 20, noise_floor_dbfs=None, **kw)
+inputs = functools.partial(audio_inputs, partner=1)  # impacts on the table
 
 
 # -- ImpactAudio -----------------------------------------------------------------------------------
