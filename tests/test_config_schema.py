@@ -9,7 +9,8 @@ from iscm_torchrl.config_check import CONFIG_DIR
 from iscm_torchrl.configs import schema
 
 COMMANDS = {"config": schema.TrainConfig, "study": schema.StudyConfig, "report": schema.ReportConfig,
-            "record": schema.RecordConfig, "demo": schema.DemoConfig, "listen": schema.ListenConfig}
+            "record": schema.RecordConfig, "demo": schema.DemoConfig, "listen": schema.ListenConfig,
+            "probe": schema.ProbeConfig}
 
 
 def options(group):

@@ -87,15 +87,17 @@ SLURM_LOCAL = [c for c in COMMANDS if trainer(c, multirun=True, launcher="slurm_
 STUDY = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.study"]
 REPORT = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.report"]
 RECORD = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.record"]
+PROBE = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.probe"]
 ELSEWHERE = [c for c in COMMANDS if module_of(c) in ("iscm_torchrl.demo", "iscm_torchrl.listen")]  # test_commands.py
 
 
 def test_every_readme_command_has_a_test():
-    groups = [SETUP, PYTEST, PIP, TRAIN, SWEEP, SLURM, SLURM_LOCAL, STUDY, REPORT, RECORD, ELSEWHERE]
+    groups = [SETUP, PYTEST, PIP, TRAIN, SWEEP, SLURM, SLURM_LOCAL, STUDY, REPORT, RECORD, PROBE, ELSEWHERE]
     covered = [c for group in groups for c in group]
     assert sorted(covered) == sorted(COMMANDS), f"README commands no test runs: {set(COMMANDS) - set(covered)}"
     # The README's commands as this module expects them (one of each, three trainer runs).
-    assert all(len(g) == 1 for g in (SETUP, PYTEST, PIP, SWEEP, SLURM, SLURM_LOCAL, STUDY, REPORT, RECORD))
+    assert all(len(g) == 1 for g in (SETUP, PYTEST, PIP, SWEEP, SLURM, SLURM_LOCAL, STUDY, REPORT, RECORD,
+                                      PROBE))
     assert len(TRAIN) == 3 and ".venv/bin/python -m iscm_torchrl.train preset=smoke" in TRAIN
 
 
@@ -269,7 +271,7 @@ def test_slurm_sweep_runs_through_submitit_locally(tmp_path):
 
 
 # -- the study, its report and a video --------------------------------------------------------------
-STUDY_AGENTS = ["ddpg", "iscm"]  # a baseline and the agent the README's record command shows
+STUDY_AGENTS = ["ddpg", "iscm"]  # a baseline and the agent the README's record and probe commands show
 
 
 def small_study(command: str) -> str:
@@ -333,3 +335,22 @@ def test_record_command(study_root):
     images = [np.frombuffer(f, dtype=np.uint8) for f in frames]
     assert 1 <= len(images) <= 50 and images[0].std() > 10
     assert int(r.stdout.split(" frames")[0].rsplit(" ", 1)[-1]) == len(images)  # "... <steps> frames ..."
+
+
+def test_probe_command(study_root):
+    """``probe run=runs/study/<preset>/iscm/seed0`` on the smoke study's run: a table with a row for each
+    behaviour, the scripted pushes heard, each reward the sum of its terms."""
+    root, _ = study_root
+    (command,) = PROBE
+    layout = re.fullmatch(r"runs/study/(\w+)/(\w+)/seed(\d+)", value(command, "run"))
+    assert layout and layout.group(1) == value(STUDY[0], "preset") and layout.group(2) in STUDY_AGENTS
+    r = run(edit(command, run=f"runs/study/smoke/{layout.group(2)}/seed{layout.group(3)}", episodes="1"), root)
+    rows = {line.split(" | ")[0].strip("| "): line.strip("|").split(" | ") for line in r.stdout.splitlines()
+            if line.startswith("| ") and not line.startswith("| behaviour")}
+    assert set(rows) == {"policy", "random", "scripted"}
+    for cells in rows.values():
+        transitions, sound = int(cells[1]), int(cells[2])
+        assert 1 <= transitions <= 49 and 0 <= sound <= transitions
+        dynamics, crossmodal, reward = float(cells[3]), float(cells[7]), float(cells[8])
+        assert abs(dynamics + crossmodal - reward) <= 0.002  # the printed terms add up (3 decimals)
+    assert int(rows["scripted"][2]) > 0  # the scripted pushes hit the cubes

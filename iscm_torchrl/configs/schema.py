@@ -18,7 +18,7 @@ from typing import Any, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-__all__ = ["AgentConfig", "ListenConfig", "DemoConfig", "PresetConfig", "RecordConfig", "ReportConfig",
+__all__ = ["AgentConfig", "ListenConfig", "DemoConfig", "PresetConfig", "ProbeConfig", "RecordConfig", "ReportConfig",
            "StudyConfig", "TaskConfig", "TrainConfig"]
 
 
@@ -195,8 +195,18 @@ class ListenConfig:
     out: str = MISSING
 
 
+@dataclass
+class ProbeConfig:
+    """``python -m iscm_torchrl.probe`` (configs/probe.yaml)."""
+
+    run: Optional[str] = MISSING
+    episodes: int = MISSING
+    seed: int = MISSING
+
+
 SCHEMAS: dict[str, Any] = {"train_schema": TrainConfig, "study_schema": StudyConfig, "report_schema": ReportConfig,
-                           "record_schema": RecordConfig, "demo_schema": DemoConfig, "listen_schema": ListenConfig}
+                           "record_schema": RecordConfig, "demo_schema": DemoConfig, "listen_schema": ListenConfig,
+                           "probe_schema": ProbeConfig}
 
 
 def register() -> None:
