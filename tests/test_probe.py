@@ -1,4 +1,5 @@
-"""probe: the pieces of the table and its refusals (the README command runs in test_readme_train.py)."""
+"""probe: the pieces of the table and its refusals of run directories (the README command runs in
+test_readme_train.py; the type and range refusals in test_bad_input.py)."""
 
 import subprocess
 import sys
@@ -45,8 +46,4 @@ def test_probe_bad_input_is_one_line_and_exit_2(tmp_path):
     assert r.returncode == 2 and "no finished pre-training" in r.stderr and "Traceback" not in r.stderr
     r = run(f"run={tmp_path}", "episodes=0")
     assert r.returncode == 2 and "episodes must be a whole number of at least 1" in r.stderr
-    r = run(f"run={tmp_path}", "episodes=two")
-    assert r.returncode == 2 and "episodes" in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    r = run(f"run={tmp_path}", "behaviour=policy")
-    assert r.returncode == 2 and "behaviour" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["config.yaml"]  # nothing created
