@@ -194,7 +194,8 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
             m.to(device)
     encoder_loss = cfg.agent.encoder_loss if pretrain else cfg.agent.finetune_encoder_loss
     updater = CuriosityDDPG(modules, curiosity, stage="pretrain" if pretrain else "finetune",
-                            encoder_loss=encoder_loss, gamma=p.gamma, tau=p.tau, lr=p.lr, target_critic=target_critic,
+                            encoder_loss=encoder_loss, gamma=p.gamma, tau=p.tau, lr=p.lr,
+                            smoothing_std=p.smoothing_std, target_critic=target_critic,
                             precision=resolve_precision(p.precision, device), seed=seed)
     policy = build_policy(modules)
     if not (cfg.resume and ckpt_path.exists()):  # a fresh start: no transitions of an earlier start

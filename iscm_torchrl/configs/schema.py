@@ -88,6 +88,7 @@ class PresetConfig:
     gamma: float = MISSING
     tau: float = MISSING
     lr: float = MISSING
+    smoothing_std: float = MISSING
     eval_every: int = MISSING
     log_every: int = MISSING
     eval_episodes: int = MISSING

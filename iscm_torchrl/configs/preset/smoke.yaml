@@ -13,6 +13,7 @@ n_step: 2
 gamma: 0.99
 tau: 0.01
 lr: 1.0e-4
+smoothing_std: 0.2       # noise on the target's and the actor loss's actions, clipped at 0.3 (the reference); 0: none
 eval_every: 200          # frames
 log_every: 50
 eval_episodes: 1
