@@ -15,14 +15,16 @@ def study(*args, timeout=600):
 
 
 def test_study_runs_each_seed_then_skips_what_is_done(tmp_path):
-    r = study("preset=smoke", "seeds=2", "agents=[ddpg]", f"root={tmp_path}")
+    args = ("preset=smoke", "seeds=2", "agents=[ddpg]", f"root={tmp_path}", f"results={tmp_path / 'results'}")
+    r = study(*args)
     assert r.returncode == 0, r.stderr[-2000:]
     for seed in (0, 1):
         path = run_dir(tmp_path, "smoke", "ddpg", seed)
         assert json.loads((path / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
         assert run_state(path, "ddpg") == "done"
+        assert (tmp_path / "results" / "smoke" / "ddpg" / f"seed{seed}" / "summary.json").exists()  # exported
     before = (run_dir(tmp_path, "smoke", "ddpg", 0) / "provenance.json").read_text()
-    r = study("preset=smoke", "seeds=2", "agents=[ddpg]", f"root={tmp_path}")
+    r = study(*args)
     assert r.returncode == 0 and "ddpg seed 1: done" in r.stdout
     assert (run_dir(tmp_path, "smoke", "ddpg", 0) / "provenance.json").read_text() == before
     assert "Launching" not in r.stdout + r.stderr  # nothing left to run: the trainer is not started
