@@ -58,7 +58,7 @@ def episode(env, behaviour: str, updater, generator: torch.Generator) -> TensorD
     actor's deterministic action ``policy_action``."""
     from torchrl.envs.utils import step_mdp
 
-    from iscm_torchrl.networks import ACTING_STD
+    from iscm_torchrl.networks import exploration_noise
     from iscm_torchrl.tasks.scripted import scripted_push_actions
 
     modules = updater.modules
@@ -69,12 +69,12 @@ def episode(env, behaviour: str, updater, generator: torch.Generator) -> TensorD
         with torch.no_grad():
             mean = modules.actor.module(modules.encoder.module(td["pixels"]))
         if behaviour == "policy":
-            action = mean + ACTING_STD * torch.randn(mean.shape, generator=generator)
+            action = exploration_noise(mean, generator=generator)
         elif behaviour == "random":
             action = torch.rand(mean.shape, generator=generator) * 2 - 1
         else:
             action = plan[min(t, len(plan) - 1)]
-        td["action"] = action.clamp(-1.0, 1.0)
+        td["action"] = action
         td = env.step(td)
         steps.append(td.select("pixels", "action", "spectrogram", ("next", "pixels")).set("policy_action", mean))
         td = step_mdp(td)
@@ -94,12 +94,12 @@ def n_step_batch(steps: TensorDictBase, n: int) -> TensorDictBase:
 def reward_terms(updater, batch: TensorDictBase) -> dict[str, torch.Tensor]:
     """The reward's terms on ``batch``: per transition [B] ``dynamics``, ``crossmodal``, ``q`` and
     ``sound`` (bool), and the batch's ``l_c`` [] (NaN without a crossmodal model)."""
-    from iscm_torchrl.objectives import sound_label
+    from iscm_torchrl.objectives import ISCMLoss, sound_label
 
     cur = updater.curiosity
     td = updater.encode(batch)
     dynamics = cur.dynamics_reward(*cur.dynamics_errors(td))
-    if hasattr(cur, "crossmodal_error"):
+    if isinstance(cur, ISCMLoss):
         l_c = cur.crossmodal_error(td["features"], cur.crossmodal_target(td))
         crossmodal, l_c = cur.crossmodal_reward(l_c, len(batch)), l_c.mean()
     else:
@@ -111,6 +111,7 @@ def reward_terms(updater, batch: TensorDictBase) -> dict[str, torch.Tensor]:
 
 def probe(run: Path, episodes: int, seed: int) -> list[dict[str, float]]:
     """One row a behaviour of :data:`BEHAVIOURS` (see the module docstring)."""
+    from iscm_torchrl.objectives.update import SATURATION
     from iscm_torchrl.train import build_env
 
     cfg = OmegaConf.load(run / "config.yaml")
@@ -124,7 +125,7 @@ def probe(run: Path, episodes: int, seed: int) -> list[dict[str, float]]:
         for _ in range(episodes):
             steps = episode(env, behaviour, updater, generator)
             terms.append(reward_terms(updater, n_step_batch(steps, int(cfg.preset.n_step))))
-            saturation.append((steps["policy_action"].abs() > 0.95).float().flatten())
+            saturation.append((steps["policy_action"].abs() > SATURATION).float().flatten())
         cat = {k: torch.cat([t[k] for t in terms]) for k in ("dynamics", "crossmodal", "q", "sound")}
         sound = cat["sound"]
         rows.append({"behaviour": behaviour, "transitions": len(sound), "sound": int(sound.sum()),
