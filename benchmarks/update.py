@@ -10,7 +10,11 @@ Rows per agent, all from one run, interleaved so that each sees the same machine
 - ``TorchRL fp32``: :class:`~iscm_torchrl.objectives.CuriosityDDPG` in fp32 (our composition:
   TensorDict losses, DDPGLoss, SoftUpdate; the uint8 shift, the folded pixel scaling,
   channels-last convolutions, foreach RAdam), the same semantics (``tests/test_parity.py``);
-- ``cpu preset``: the trainer's settings (``preset.precision``, bf16 autocast where the CPU has it).
+- ``bf16, foreach RAdam``: the cpu preset before the fused RAdam step (torch.optim.RAdam's own);
+- ``cpu preset``: the trainer's settings (``preset.precision``, bf16 autocast where the CPU has it,
+  and ``preset.radam``, the fused RAdam step).
+
+Every update is first run past RAdam's first 5 steps (momentum SGD, not the steps of a run).
 
 The last column is each row's speed over the plain fp32 update. Targets: ``cpu preset`` at 2x or
 more; ``TorchRL fp32`` at 0.9x or more (the composition costs under 10%).
@@ -35,6 +39,7 @@ from _report import print_table
 from reference_update import ReferenceUpdate
 
 A = 4
+WARMUP = 6  # updates before timing: RAdam's rectified steps begin at the 6th
 
 
 def make_batch(b: int, seed: int = 0, device: str = "cpu") -> TensorDict:
@@ -90,9 +95,15 @@ def main() -> None:
             m.to(args.device)
         plain = ReferenceUpdate(modules.encoder.module, modules.actor.module, modules.critic.module, curiosity)
         updates = {"plain PyTorch fp32": (plain, plain_batch(batch))}
-        for name, precision in (("TorchRL fp32", "fp32"), (f"cpu preset ({preset_precision})", preset_precision)):
-            ours = CuriosityDDPG(*copy.deepcopy((modules, curiosity)), precision=precision)
+        for name, precision, radam in (("TorchRL fp32", "fp32", "foreach"),
+                                       (f"{preset_precision}, foreach RAdam", preset_precision, "foreach"),
+                                       (f"cpu preset ({preset_precision}, {cpu.radam} RAdam)", preset_precision,
+                                        cpu.radam)):
+            ours = CuriosityDDPG(*copy.deepcopy((modules, curiosity)), precision=precision, radam=radam)
             updates[name] = (ours, batch)
+        for update, data in updates.values():
+            for _ in range(WARMUP):
+                update(data)
         rates = {name: [] for name in updates}
         for _ in range(args.repeats):
             for name, (update, data) in updates.items():

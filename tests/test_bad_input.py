@@ -20,6 +20,7 @@ CASES = [
     ("train", ["run_dir="], "run_dir must be a directory path, got ''"),
     ("train", ["preset.gamma=abc"], "preset.gamma: Value 'abc' of type 'str' could not be converted to Float"),
     ("train", ["preset.batch_size=1.5"], "preset.batch_size: Value '1.5' of type 'float' could not be converted"),
+    ("train", ["preset.radam=adam"], "preset.radam: Invalid value 'adam', expected one of [fused, foreach]"),
     ("train", ["preset.smoothing_std=-0.1"], "preset.smoothing_std must be >= 0 (0: deterministic actions), got -0.1"),
     ("train", ["resume=maybe"], "resume: Value 'maybe' is not a valid bool"),
     ("train", ["agent.alpha=abc"], "agent.alpha: Value 'abc' of type 'str' could not be converted to Float"),

@@ -32,6 +32,7 @@ FinetuneEncoderLoss = StrEnum("FinetuneEncoderLoss", "critic none", module=__nam
 CrossmodalMode = StrEnum("CrossmodalMode", "discriminator regressor", module=__name__)
 EncoderSize = StrEnum("EncoderSize", "paper lite", module=__name__)
 Precision = StrEnum("Precision", "bf16 fp32", module=__name__)
+RAdamStep = StrEnum("RAdamStep", "fused foreach", module=__name__)
 ListenPolicy = StrEnum("ListenPolicy", "scripted random", module=__name__)
 # A trained stage: the name of its checkpoints, logs and summary entry. The order is the trainer's:
 # a stage's env seed is ``seed + 1000 * index``.
@@ -94,6 +95,7 @@ class PresetConfig:
     eval_episodes: int = MISSING
     checkpoint_every: int = MISSING
     precision: Precision = MISSING
+    radam: RAdamStep = MISSING
 
 
 @dataclass

@@ -2,8 +2,10 @@
 
 from .icm import OBJECTIVES, ICMLoss
 from .iscm import ISCMLoss, RandomAudioEncoder, sound_label
+from .radam import FusedRAdam
 from .twin_q_ddpg import TwinQDDPGLoss
-from .update import ENCODER_LOSSES, PRECISIONS, STAGES, CuriosityDDPG
+from .update import ENCODER_LOSSES, PRECISIONS, RADAM_STEPS, STAGES, CuriosityDDPG
 
 __all__ = ["ICMLoss", "ISCMLoss", "RandomAudioEncoder", "TwinQDDPGLoss", "CuriosityDDPG", "sound_label", "STAGES",
-           "OBJECTIVES", "ENCODER_LOSSES", "PRECISIONS"]
+           "OBJECTIVES", "ENCODER_LOSSES", "PRECISIONS",
+           "RADAM_STEPS", "FusedRAdam"]

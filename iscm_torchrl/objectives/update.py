@@ -24,11 +24,15 @@ fine-tuning's default, DDPG from scratch of the reference included). The actor n
 
 ``precision="bf16"`` runs the forward passes under ``torch.autocast`` (bfloat16 matrix products and
 convolutions where the CPU has them); weights, optimizer state, targets, rewards and losses stay fp32.
+``radam="fused"`` takes RAdam's rectified steps through PyTorch's fused Adam kernel
+(:class:`~iscm_torchrl.objectives.radam.FusedRAdam`, the same step to float rounding);
+``"foreach"`` is ``torch.optim.RAdam``'s own multi-tensor step.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -40,13 +44,15 @@ from iscm_torchrl.networks import AgentModules, RandomShift, SmoothingNoise
 
 from .icm import ICMLoss
 from .iscm import sound_label
+from .radam import FusedRAdam
 from .twin_q_ddpg import TwinQDDPGLoss
 
-__all__ = ["CuriosityDDPG", "STAGES", "ENCODER_LOSSES", "PRECISIONS", "SATURATION"]
+__all__ = ["CuriosityDDPG", "STAGES", "ENCODER_LOSSES", "PRECISIONS", "RADAM_STEPS", "SATURATION"]
 
 STAGES = ("pretrain", "finetune")
 ENCODER_LOSSES = ("curiosity", "critic", "none")
 PRECISIONS = ("fp32", "bf16")
+RADAM_STEPS = {"fused": FusedRAdam, "foreach": functools.partial(torch.optim.RAdam, foreach=True)}
 SATURATION = 0.95  # an action component within 0.05 of a bound counts as saturated
 
 
@@ -68,13 +74,15 @@ class CuriosityDDPG(nn.Module):
             critic's). The reference's fine-tuning starts it from the fresh critic, before the
             pre-trained trunk is copied in.
         precision: ``"fp32"`` or ``"bf16"`` (autocast of the forward passes).
+        radam: ``"fused"`` or ``"foreach"``: how the RAdam optimizers step (see the module docstring).
         seed: seed of the update's generator (the shifts and the smoothing noise; checkpointed).
     """
 
     def __init__(self, modules: AgentModules, curiosity: ICMLoss | None = None, *, stage: str = "pretrain",
                  encoder_loss: str | None = None, gamma: float = 0.99, tau: float = 0.01, lr: float = 1e-4,
                  augment: bool = True, smoothing_std: float = 0.2, smoothing_clip: float = 0.3,
-                 target_critic: TensorDictModule | None = None, precision: str = "fp32", seed: int = 0):
+                 target_critic: TensorDictModule | None = None, precision: str = "fp32", radam: str = "fused",
+                 seed: int = 0):
         super().__init__()
         if stage not in STAGES:
             raise ValueError(f"unknown stage {stage!r}; allowed: {', '.join(STAGES)}")
@@ -89,6 +97,8 @@ class CuriosityDDPG(nn.Module):
                              f"allowed: {', '.join(allowed)}")
         if precision not in PRECISIONS:
             raise ValueError(f"unknown precision {precision!r}; allowed: {', '.join(PRECISIONS)}")
+        if radam not in RADAM_STEPS:
+            raise ValueError(f"unknown radam step {radam!r}; allowed: {', '.join(RADAM_STEPS)}")
         self.stage, self.encoder_loss, self.precision = stage, encoder_loss, precision
         self.modules = modules
         self.encoder = modules.encoder
@@ -106,7 +116,7 @@ class CuriosityDDPG(nn.Module):
         if target_critic is not None:
             self.ddpg.target_value_network_params.data.update_(TensorDict.from_module(target_critic).data)
         groups = {"encoder": self.encoder, "curiosity": curiosity, "critic": modules.critic, "actor": modules.actor}
-        self.optimizers = {name: torch.optim.RAdam(params, lr=lr, foreach=True) for name, m in groups.items()
+        self.optimizers = {name: RADAM_STEPS[radam](params, lr=lr) for name, m in groups.items()
                            if m is not None and (params := [p for p in m.parameters() if p.requires_grad])}
         self.shift = RandomShift(4) if augment else None
 
