@@ -1,8 +1,17 @@
 """Shared fixtures: ManiSkill envs are slow to build (about a second), so tests share them."""
 
+import os
+
 import gymnasium as gym
 import pytest
 import torch
+
+# pytest-xdist runs one worker a core (pyproject's addopts): each worker and the commands it starts
+# get that core's share of torch's and llvmpipe's threads, so that the workers do not oversubscribe.
+if workers := int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0")):
+    threads = str(max(1, (os.cpu_count() or 1) // workers))
+    os.environ.update(OMP_NUM_THREADS=threads, LP_NUM_THREADS=threads)
+    torch.set_num_threads(int(threads))
 
 import iscm_torchrl.tasks  # noqa: F401  (registers the tasks)
 
