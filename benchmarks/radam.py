@@ -1,0 +1,65 @@
+"""Milliseconds of one optimizer step over the agent's parameters: torch.optim.RAdam against FusedRAdam.
+
+Usage: ``python benchmarks/radam.py [--encoder lite] [--hidden 1024] [--steps 20] [--repeats 3]``;
+the defaults are the cpu preset's networks. The parameters are those a pre-training update steps
+(encoder, ISCM's models, critic, actor: one optimizer each, as :class:`CuriosityDDPG` makes them),
+with fixed random gradients; both optimizers are first run past RAdam's first 5 steps, so every
+timed step is a rectified one (the steps of a run). Rows interleaved, best of ``repeats``; the
+last column is each row's speed over ``torch.optim.RAdam``'s multi-tensor step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from omegaconf import OmegaConf
+
+from iscm_torchrl.config_check import CONFIG_DIR
+from iscm_torchrl.networks import make_agent_modules
+from iscm_torchrl.objectives import RADAM_STEPS, ISCMLoss
+
+from _report import print_table
+
+WARMUP = 6
+
+
+def main() -> None:
+    cpu = OmegaConf.load(CONFIG_DIR / "preset" / "cpu.yaml")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--encoder", default=cpu.encoder, choices=["lite", "paper"])
+    parser.add_argument("--hidden", type=int, default=cpu.hidden)
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    torch.manual_seed(0)
+    modules = make_agent_modules(4, args.encoder, hidden=args.hidden)
+    groups = [modules.encoder, ISCMLoss(modules.feature_dim, 4, hidden=args.hidden), modules.critic, modules.actor]
+    params = [[p for p in g.parameters() if p.requires_grad] for g in groups]
+    for p in (p for ps in params for p in ps):
+        p.grad = torch.randn_like(p) * 1e-3
+    optimizers = {name: [RADAM_STEPS[name](ps, lr=cpu.lr) for ps in params] for name in ("foreach", "fused")}
+    for opts in optimizers.values():
+        for _ in range(WARMUP):
+            for opt in opts:
+                opt.step()
+    times = {name: [] for name in optimizers}
+    for _ in range(args.repeats):
+        for name, opts in optimizers.items():
+            start = time.perf_counter()
+            for _ in range(args.steps):
+                for opt in opts:
+                    opt.step()
+            times[name].append((time.perf_counter() - start) / args.steps * 1e3)
+    base = min(times["foreach"])
+    labels = {"foreach": "torch.optim.RAdam (foreach)", "fused": "FusedRAdam (preset.radam: fused)"}
+    rows = [[labels[name], f"{min(t):.1f}", f"{base / min(t):.2f}x"] for name, t in times.items()]
+    n = sum(p.numel() for ps in params for p in ps)
+    print_table(f"encoder {args.encoder}, hidden {args.hidden}, {n / 1e6:.1f} M parameters in {len(params)} optimizers, "
+                f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.steps} steps",
+                ["optimizer step", "ms/step", "vs torch.optim.RAdam"], rows)
+
+
+if __name__ == "__main__":
+    main()
