@@ -14,7 +14,8 @@ where ``bc1 = 1 - beta1^t``, ``bc2 = 1 - beta2^t`` and ``r_t`` is RAdam's rectif
 So those steps call ``torch._fused_adam_`` (the kernel behind ``Adam(fused=True)``) with ``lr'``
 and ``eps'``, and the first steps (momentum SGD in RAdam) call torch's own RAdam function. The
 moments, step counts and state dict are torch.optim.RAdam's: a checkpoint of either loads in the
-other. The two agree to float rounding (tests/test_radam.py).
+other. The two agree to float rounding (tests/test_radam.py). Weights off the CPU (where RAdam's
+step counts are not) take torch's RAdam step throughout.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ class FusedRAdam(torch.optim.RAdam):
             rho_inf = 2 / (1 - beta2) - 1
             bc2 = 1 - beta2**t
             rho_t = rho_inf - 2 * t * beta2**t / bc2
-            if rho_t <= 5 or any(s.item() + 1 != t for s in steps):
+            # RAdam keeps its step counts on the CPU; the fused kernel wants them beside the weights.
+            if rho_t <= 5 or not params[0].is_cpu or any(s.item() + 1 != t for s in steps):
                 radam(params, grads, exp_avgs, exp_avg_sqs, steps, foreach=True, beta1=beta1, beta2=beta2,
                       lr=group["lr"], weight_decay=0.0, eps=group["eps"])
                 continue
