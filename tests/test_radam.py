@@ -31,11 +31,12 @@ def assert_same(a, b):
         assert torch.allclose(p, q, rtol=RTOL, atol=ATOL), (p - q).abs().max()
 
 
-def test_fused_radam_takes_torch_radams_steps(monkeypatch):
+@pytest.mark.parametrize("eps", [1e-8, 1e-4])  # a large eps makes a wrong eps' show
+def test_fused_radam_takes_torch_radams_steps(monkeypatch, eps):
     ref, ours = net(), net()
     start = copy.deepcopy(ref)
-    torch_opt = torch.optim.RAdam(ref.parameters(), lr=1e-2)
-    fused_opt = FusedRAdam(ours.parameters(), lr=1e-2)
+    torch_opt = torch.optim.RAdam(ref.parameters(), lr=1e-2, eps=eps)
+    fused_opt = FusedRAdam(ours.parameters(), lr=1e-2, eps=eps)
     calls = []
     fused_adam = torch._fused_adam_
     monkeypatch.setattr(torch, "_fused_adam_", lambda *a, **k: calls.append(k["lr"]) or fused_adam(*a, **k))
@@ -64,9 +65,38 @@ def test_state_dicts_move_between_torch_radam_and_fused_radam():
         train(a, opt_a, 8, seed=2)
         train(b, opt_b, 8, seed=2)
         assert_same(a, b)
-        back = torch.optim.RAdam(a.parameters(), lr=1e-2)
+        back = torch.optim.RAdam(b.parameters(), lr=1e-2)
         back.load_state_dict(copy.deepcopy(opt_b.state_dict()))
-        assert back.state_dict()["state"][0]["step"] == opt_a.state_dict()["state"][0]["step"]
+        train(a, opt_a, 4, seed=3)
+        train(b, back, 4, seed=3)
+        assert_same(a, b)
+
+
+@pytest.mark.parametrize("case", ["weight_decay", "maximize", "channels_last_state"])
+def test_what_the_fused_kernel_cannot_do_takes_torch_radams_step(case):
+    """Weight decay, maximize, and moments laid out otherwise than their weight (a checkpoint of a
+    contiguous model loaded into a channels-last one): torch's own step, the same numbers."""
+    def conv():
+        torch.manual_seed(0)
+        return torch.nn.Sequential(torch.nn.Conv2d(3, 8, 3), torch.nn.Flatten(), torch.nn.LazyLinear(3))
+    kwargs = {"weight_decay": {"weight_decay": 0.5}, "maximize": {"maximize": True}}.get(case, {})
+    models = []
+    for cls in (torch.optim.RAdam, FusedRAdam):
+        model = conv()
+        model(torch.zeros(1, 3, 8, 8))
+        opt = cls(model.parameters(), lr=1e-2, **kwargs)
+        g = torch.Generator().manual_seed(1)
+        for step in range(12):
+            if case == "channels_last_state" and step == 6:
+                model[0].to(memory_format=torch.channels_last)  # the weight, not its moments
+            x = torch.randn(4, 3, 8, 8, generator=g)
+            opt.zero_grad()
+            model(x).sub(1).pow(2).mean().backward()
+            opt.step()
+        models.append(model)
+    if case == "channels_last_state":
+        assert not models[1][0].weight.is_contiguous()
+    assert_same(*models)
 
 
 def test_curiosity_ddpg_chooses_its_radam_step():

@@ -14,8 +14,9 @@ where ``bc1 = 1 - beta1^t``, ``bc2 = 1 - beta2^t`` and ``r_t`` is RAdam's rectif
 So those steps call ``torch._fused_adam_`` (the kernel behind ``Adam(fused=True)``) with ``lr'``
 and ``eps'``, and the first steps (momentum SGD in RAdam) call torch's own RAdam function. The
 moments, step counts and state dict are torch.optim.RAdam's: a checkpoint of either loads in the
-other. The two agree to float rounding (tests/test_radam.py). Weights off the CPU (where RAdam's
-step counts are not) take torch's RAdam step throughout.
+other. The two agree to float rounding (tests/test_radam.py). The fused path is for weights on the
+CPU; elsewhere (and in the other cases :class:`FusedRAdam` lists) a group takes torch's own step.
+``torch._fused_adam_`` (CPU since torch 2.4) and ``RAdam._init_group`` are torch internals.
 """
 
 from __future__ import annotations
@@ -27,10 +28,18 @@ from torch.optim.radam import radam
 
 
 class FusedRAdam(torch.optim.RAdam):
-    """``torch.optim.RAdam`` (no weight decay, real parameters) with the fused rectified step."""
+    """``torch.optim.RAdam`` (the same arguments; ``foreach`` by default) with the fused rectified step.
 
-    def __init__(self, params, lr: float = 1e-3, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
-        super().__init__(params, lr=lr, betas=betas, eps=eps, foreach=True)
+    A group takes torch's own RAdam step instead wherever the fused one would not be the same: in its
+    first 5 steps, with weight decay, ``maximize``, ``differentiable`` or ``capturable``, complex or
+    non-CPU parameters (RAdam's step counts live on the CPU), parameters whose step counts differ (some
+    had no gradient at some step), or a parameter whose gradient or moments are laid out otherwise
+    than it (the fused kernel walks memory in storage order).
+    """
+
+    def __init__(self, params, lr: float = 1e-3, **kwargs):
+        kwargs.setdefault("foreach", True)
+        super().__init__(params, lr=lr, **kwargs)
 
     @torch.no_grad()
     def step(self, closure=None):
@@ -40,19 +49,22 @@ class FusedRAdam(torch.optim.RAdam):
                 loss = closure()
         for group in self.param_groups:
             params, grads, exp_avgs, exp_avg_sqs, steps = [], [], [], [], []
-            if self._init_group(group, params, grads, exp_avgs, exp_avg_sqs, steps):
-                raise ValueError("FusedRAdam takes real parameters only")
+            has_complex = self._init_group(group, params, grads, exp_avgs, exp_avg_sqs, steps)
             if not params:
                 continue
             beta1, beta2 = group["betas"]
-            t = steps[0].item() + 1  # the step about to be taken (a group's parameters step together)
+            t = steps[0].item() + 1  # the step about to be taken
             rho_inf = 2 / (1 - beta2) - 1
             bc2 = 1 - beta2**t
             rho_t = rho_inf - 2 * t * beta2**t / bc2
-            # RAdam keeps its step counts on the CPU; the fused kernel wants them beside the weights.
-            if rho_t <= 5 or not params[0].is_cpu or any(s.item() + 1 != t for s in steps):
-                radam(params, grads, exp_avgs, exp_avg_sqs, steps, foreach=True, beta1=beta1, beta2=beta2,
-                      lr=group["lr"], weight_decay=0.0, eps=group["eps"])
+            options = ("weight_decay", "maximize", "differentiable", "capturable", "decoupled_weight_decay")
+            fusable = (rho_t > 5 and not has_complex and not any(group[k] for k in options)
+                       and all(p.is_cpu and p.stride() == g.stride() == m.stride() == v.stride()
+                               for p, g, m, v in zip(params, grads, exp_avgs, exp_avg_sqs))
+                       and all(s.item() + 1 == t for s in steps))
+            if not fusable:
+                radam(params, grads, exp_avgs, exp_avg_sqs, steps, beta1=beta1, beta2=beta2, lr=group["lr"],
+                      eps=group["eps"], has_complex=has_complex, **{k: group[k] for k in ("foreach", *options)})
                 continue
             rect = math.sqrt((rho_t - 4) * (rho_t - 2) * rho_inf / ((rho_inf - 4) * (rho_inf - 2) * rho_t))
             torch._foreach_add_(steps, 1)
