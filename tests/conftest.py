@@ -21,18 +21,6 @@ ALL_TASKS = ["PushOutThree-v1", *SINGLE_TASKS.values()]
 PARK = torch.tensor([-1.0, 0.0, 1.0, -1.0])
 
 
-# The slowest files first (commands run as subprocesses, minutes each): pytest-xdist's workers then
-# share them out and take the many fast tests at the end, instead of one worker waiting on another's
-# last slow test. The order within a file is kept.
-SLOW_FIRST = ("test_resume_exact.py", "test_train.py", "test_readme_train.py", "test_batched_envs.py", "test_study.py",
-              "test_record.py")
-
-
-def pytest_collection_modifyitems(items):
-    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FIRST)))
-
-
 def make(env_id: str, **kwargs):
     kwargs.setdefault("obs_mode", "state")
     return gym.make(env_id, **kwargs).unwrapped
