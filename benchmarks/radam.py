@@ -2,7 +2,7 @@
 
 Usage: ``python benchmarks/radam.py [--encoder lite] [--hidden 1024] [--steps 20] [--repeats 3]``;
 the defaults are the cpu preset's networks. The parameters are those a pre-training update steps
-(encoder, ISCM's models, critic, actor: one optimizer each, as :class:`CuriosityDDPG` makes them),
+(encoder, ISCM's models, critic, actor: the optimizers :class:`CuriosityDDPG` makes),
 with fixed random gradients; both optimizers are first run past RAdam's first 5 steps, so every
 timed step is a rectified one (the steps of a run). Rows interleaved, best of ``repeats``; the
 last column is each row's speed over ``torch.optim.RAdam``'s multi-tensor step.
@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 
 from iscm_torchrl.config_check import CONFIG_DIR
 from iscm_torchrl.networks import make_agent_modules
-from iscm_torchrl.objectives import RADAM_STEPS, ISCMLoss
+from iscm_torchrl.objectives import CuriosityDDPG, ISCMLoss
 
 from _report import print_table
 
@@ -35,11 +35,13 @@ def main() -> None:
     args = parser.parse_args()
     torch.manual_seed(0)
     modules = make_agent_modules(4, args.encoder, hidden=args.hidden)
-    groups = [modules.encoder, ISCMLoss(modules.feature_dim, 4, hidden=args.hidden), modules.critic, modules.actor]
-    params = [[p for p in g.parameters() if p.requires_grad] for g in groups]
-    for p in (p for ps in params for p in ps):
+    curiosity = ISCMLoss(modules.feature_dim, 4, hidden=args.hidden)
+    # the optimizers a pre-training update makes, over the same weights, once a kind
+    optimizers = {name: list(CuriosityDDPG(modules, curiosity, lr=cpu.lr, radam=name).optimizers.values())
+                  for name in ("foreach", "fused")}
+    params = [p for opt in optimizers["fused"] for group in opt.param_groups for p in group["params"]]
+    for p in params:
         p.grad = torch.randn_like(p) * 1e-3
-    optimizers = {name: [RADAM_STEPS[name](ps, lr=cpu.lr) for ps in params] for name in ("foreach", "fused")}
     for opts in optimizers.values():
         for _ in range(WARMUP):
             for opt in opts:
@@ -55,8 +57,9 @@ def main() -> None:
     base = min(times["foreach"])
     labels = {"foreach": "torch.optim.RAdam (foreach)", "fused": "FusedRAdam (preset.radam: fused)"}
     rows = [[labels[name], f"{min(t):.1f}", f"{base / min(t):.2f}x"] for name, t in times.items()]
-    n = sum(p.numel() for ps in params for p in ps)
-    print_table(f"encoder {args.encoder}, hidden {args.hidden}, {n / 1e6:.1f} M parameters in {len(params)} optimizers, "
+    n = sum(p.numel() for p in params)
+    print_table(f"encoder {args.encoder}, hidden {args.hidden}, {n / 1e6:.1f} M parameters in "
+                f"{len(optimizers['fused'])} optimizers, "
                 f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.steps} steps",
                 ["optimizer step", "ms/step", "vs torch.optim.RAdam"], rows)
 

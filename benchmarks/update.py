@@ -10,7 +10,8 @@ Rows per agent, all from one run, interleaved so that each sees the same machine
 - ``TorchRL fp32``: :class:`~iscm_torchrl.objectives.CuriosityDDPG` in fp32 (our composition:
   TensorDict losses, DDPGLoss, SoftUpdate; the uint8 shift, the folded pixel scaling,
   channels-last convolutions, foreach RAdam), the same semantics (``tests/test_parity.py``);
-- ``bf16, foreach RAdam``: the cpu preset before the fused RAdam step (torch.optim.RAdam's own);
+- ``bf16, foreach RAdam``: the cpu preset before the fused RAdam step (torch.optim.RAdam's own; left
+  out where bf16 resolves to fp32, when it is the row above);
 - ``cpu preset``: the trainer's settings (``preset.precision``, bf16 autocast where the CPU has it,
   and ``preset.radam``, the fused RAdam step).
 
@@ -95,10 +96,12 @@ def main() -> None:
             m.to(args.device)
         plain = ReferenceUpdate(modules.encoder.module, modules.actor.module, modules.critic.module, curiosity)
         updates = {"plain PyTorch fp32": (plain, plain_batch(batch))}
-        for name, precision, radam in (("TorchRL fp32", "fp32", "foreach"),
-                                       (f"{preset_precision}, foreach RAdam", preset_precision, "foreach"),
-                                       (f"cpu preset ({preset_precision}, {cpu.radam} RAdam)", preset_precision,
-                                        cpu.radam)):
+        settings = {}  # (precision, radam) -> row; one row a setting (bf16 may resolve to fp32)
+        for key, name in ((("fp32", "foreach"), "TorchRL fp32"),
+                          ((preset_precision, "foreach"), f"{preset_precision}, foreach RAdam"),
+                          ((preset_precision, cpu.radam), f"cpu preset ({preset_precision}, {cpu.radam} RAdam)")):
+            settings.setdefault(key, name)
+        for (precision, radam), name in settings.items():
             ours = CuriosityDDPG(*copy.deepcopy((modules, curiosity)), precision=precision, radam=radam)
             updates[name] = (ours, batch)
         for update, data in updates.values():
