@@ -18,10 +18,7 @@ import torch
 from omegaconf import DictConfig
 
 from iscm_torchrl.config_check import check_output_file, check_seed, exit_on_config_error, run_checked
-from iscm_torchrl.envs import make_env
 from iscm_torchrl.materials import MATERIAL_NAMES
-from iscm_torchrl.tasks import PARTNER_NAMES
-from iscm_torchrl.tasks.scripted import scripted_push_actions
 
 
 def save_frame_strip(pixels: torch.Tensor, path: str, every: int = 2) -> None:
@@ -42,6 +39,11 @@ def _main(cfg: DictConfig) -> None:
     check_seed(cfg.seed)
     if cfg.frames_png:
         check_output_file(Path(cfg.frames_png), "frames_png")
+    # The simulator stack loads after the checks, so that bad input is refused in a moment.
+    from iscm_torchrl.envs import make_env
+    from iscm_torchrl.tasks import PARTNER_NAMES
+    from iscm_torchrl.tasks.scripted import scripted_push_actions
+
     env = make_env(cfg.task.env_id, seed=cfg.seed, control_mode=cfg.task.control_mode)
     td = env.reset()
     names = [MATERIAL_NAMES[i] for i in td["material_id"][0].tolist()]

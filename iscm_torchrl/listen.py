@@ -17,8 +17,6 @@ import torch
 from omegaconf import DictConfig
 
 from iscm_torchrl.config_check import ConfigError, check_output_file, check_seed, exit_on_config_error, run_checked
-from iscm_torchrl.envs import make_env
-from iscm_torchrl.tasks.scripted import scripted_policy
 
 
 def write_wav(path: str, audio: torch.Tensor, sample_rate: int) -> None:
@@ -50,6 +48,10 @@ def _main(cfg: DictConfig) -> None:
         raise ConfigError(f"out must be a path prefix (it writes <out>.wav and <out>.png), got {cfg.out!r}")
     for suffix in (".wav", ".png"):
         check_output_file(Path(f"{cfg.out}{suffix}"), "out")
+    # The simulator stack loads after the checks, so that bad input is refused in a moment.
+    from iscm_torchrl.envs import make_env
+    from iscm_torchrl.tasks.scripted import scripted_policy
+
     env = make_env(cfg.task.env_id, seed=cfg.seed, frame_stack=1, control_mode=cfg.task.control_mode)
     audio_tf = env.transform[0]
     torch.manual_seed(cfg.seed)

@@ -24,14 +24,17 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDictBase
 
 from iscm_torchrl import checkpoint
 from iscm_torchrl.config_check import ConfigError, exit_on_config_error, run_checked
+
+if TYPE_CHECKING:  # for the annotations only: tensordict loads torch's compiler stack (2 s)
+    from tensordict import TensorDictBase
 
 BEHAVIOURS = ("policy", "random", "scripted")
 

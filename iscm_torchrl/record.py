@@ -19,15 +19,18 @@ from __future__ import annotations
 
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import hydra
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDictBase
 
 from iscm_torchrl.config_check import ConfigError, check_output_file, exit_on_config_error, run_checked
 from iscm_torchrl.train import STAGE_NAMES, load_acting_policy, task_config
+
+if TYPE_CHECKING:  # for the annotations only: tensordict loads torch's compiler stack (2 s)
+    from tensordict import TensorDictBase
 
 
 def spectrogram_panel(spectrograms: torch.Tensor, size: int) -> np.ndarray:
