@@ -200,7 +200,8 @@ def check_config(cfg: DictConfig) -> None:
     if not 0.0 < cfg.preset.tau <= 1.0:
         raise ConfigError(f"preset.tau must be in (0, 1], got {cfg.preset.tau!r}")
     if cfg.preset.smoothing_std < 0.0:
-        raise ConfigError(f"preset.smoothing_std must be >= 0 (0: deterministic actions), got {cfg.preset.smoothing_std!r}")
+        raise ConfigError("preset.smoothing_std must be >= 0 (0: deterministic actions), "
+                          f"got {cfg.preset.smoothing_std!r}")
     if not cfg.preset.lr > 0:
         raise ConfigError(f"preset.lr must be positive, got {cfg.preset.lr!r}")
 

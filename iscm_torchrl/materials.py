@@ -26,7 +26,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["AUDIBLE_SCALE", "Material", "MATERIALS", "MATERIAL_NAMES", "CUBE_MATERIALS", "material_id", "get_material", "pair_restitution"]
+__all__ = ["AUDIBLE_SCALE", "Material", "MATERIALS", "MATERIAL_NAMES", "CUBE_MATERIALS", "material_id", "get_material",
+           "pair_restitution"]
 
 
 @dataclass(frozen=True)

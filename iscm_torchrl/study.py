@@ -8,8 +8,8 @@ checkpoint: run the same command again after a kill and the study goes on.
 
 The seven variants of the paper (Table I, Figs. 3 and 4) come from four trainer runs a seed:
 ``ddpg`` fine-tunes from scratch with its random encoder frozen (the reference), ``ddpg_enc``
-(not one of the paper's) with the encoder trained by the critic (URLB's DDPG), and each curiosity agent pre-trains once and fine-tunes twice,
-``init=full`` and ``init=pr`` (:data:`VARIANTS`).
+(not one of the paper's) with the encoder trained by the critic (URLB's DDPG), and each curiosity
+agent pre-trains once and fine-tunes twice, ``init=full`` and ``init=pr`` (:data:`VARIANTS`).
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ VARIANTS: dict[str, tuple[str, str]] = {
     "ISCM/Reg": ("iscm_reg", "finetune_full"),
     "ISCM/Reg-PR": ("iscm_reg", "finetune_pr"),
 }
-AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",), "icm": ("pretrain", "finetune_full", "finetune_pr"),
+AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",),
+                "icm": ("pretrain", "finetune_full", "finetune_pr"),
                 "iscm": ("pretrain", "finetune_full", "finetune_pr"),
                 "iscm_reg": ("pretrain", "finetune_full", "finetune_pr")}
 

@@ -200,8 +200,8 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     policy = build_policy(modules)
     if not (cfg.resume and ckpt_path.exists()):  # a fresh start: no transitions of an earlier start
         shutil.rmtree(checkpoint.replay_dir(ckpt_path), ignore_errors=True)
-    rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1, storage_dir=checkpoint.replay_dir(ckpt_path) / "storage",
-                             device=device)
+    rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1,
+                             storage_dir=checkpoint.replay_dir(ckpt_path) / "storage", device=device)
     counters = {"frames": 0, "updates": 0, "evals": []}
     metrics: list = []  # the updates since the last log line
     state = None

@@ -23,7 +23,8 @@ TASKS = {
 }
 
 __all__ = [
-    "TASKS", "attach_contact_impulses", "PushOutEnv", "PushOutThreeEnv", "PushOutWoodEnv", "PushOutMetalEnv", "PushOutCeramicEnv",
+    "TASKS", "attach_contact_impulses",
+    "PushOutEnv", "PushOutThreeEnv", "PushOutWoodEnv", "PushOutMetalEnv", "PushOutCeramicEnv",
     "OpenManipulatorP", "check_action", "CUBE_SIZE", "CIRCLE_RADIUS",
     "PARTNER_NONE", "PARTNER_TABLE", "PARTNER_ROBOT", "PARTNER_CUBE", "PARTNER_NAMES",
 ]

@@ -162,7 +162,8 @@ class PushOutEnv(BaseEnv):
                 xy = ref + (u[..., :2] * 2 - 1) * self.jitter
             yaw = u[..., 2] * (np.pi / 2)
             for i, cube in enumerate(self.cubes):
-                q = torch.stack([torch.cos(yaw[:, i] / 2), torch.zeros(b), torch.zeros(b), torch.sin(yaw[:, i] / 2)], -1)
+                half = yaw[:, i] / 2
+                q = torch.stack([torch.cos(half), torch.zeros(b), torch.zeros(b), torch.sin(half)], -1)
                 p = torch.cat([xy[:, i], torch.full((b, 1), CUBE_SIZE / 2)], dim=-1)
                 cube.set_pose(Pose.create_from_pq(p=p, q=q))
                 cube.set_linear_velocity(torch.zeros(b, 3))
