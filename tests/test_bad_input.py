@@ -73,3 +73,26 @@ def test_bad_input_is_one_line_exit_2_and_nothing_created(command, args, message
     lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARNING" not in ln]
     assert len(lines) == 1 and message in lines[0], r.stderr[-1500:]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"], "something was created"
+
+
+# A value refused by each command's own checks (not hydra's): by then the module and its imports ran.
+LIGHT_REFUSALS = [("train", "seed=-1"), ("demo", "seed=-2"), ("listen", "seed=-2"), ("probe", "seed=-1"),
+                  ("record", "run=."), ("report", "bins=0"), ("study", "seeds=0")]
+HEAVY = ("mani_skill", "sapien", "torchrl", "tensordict")
+REFUSE_AND_LIST_IMPORTS = """
+import runpy, sys
+command, arg, *heavy = sys.argv[1:]
+sys.argv = [command, arg]
+try:
+    runpy.run_module(f"iscm_torchrl.{command}", run_name="__main__")
+except SystemExit as e:
+    print(e.code, *sorted(m for m in heavy if m in sys.modules))
+"""
+
+
+@pytest.mark.parametrize("command, arg", LIGHT_REFUSALS, ids=[c for c, _ in LIGHT_REFUSALS])
+def test_bad_input_is_refused_before_the_simulator_stack_loads(command, arg, tmp_path):
+    """A refusal takes seconds: no command loads the simulator, TorchRL or tensordict before its checks."""
+    r = subprocess.run([PY, "-c", REFUSE_AND_LIST_IMPORTS, command, arg, *HEAVY], capture_output=True, text=True,
+                       timeout=120, cwd=tmp_path)
+    assert r.stdout.split() == ["2"], (r.stdout, r.stderr[-1500:])
