@@ -175,11 +175,15 @@ def test_setup_script_returns_at_once_when_set_up():
 
 def test_pytest_command_collects_the_tests():
     """``.venv/bin/python -m pytest -q`` from the repo root, with ``--collect-only`` (this is that
-    run; running it again inside itself would take the whole suite twice)."""
+    run; running it again inside itself would take the whole suite twice); the README says how many
+    tests it collects."""
     (command,) = PYTEST
     r = run(command, REPO, "--collect-only", "-p", "no:cacheprovider")
-    assert re.search(r"^\d+ tests collected", r.stdout, re.M), r.stdout[-2000:]
+    collected = re.search(r"^(\d+) tests collected", r.stdout, re.M)
+    assert collected, r.stdout[-2000:]
     assert "tests/test_readme_train.py::test_pytest_command_collects_the_tests" in r.stdout
+    said = re.search(r"(\d+) tests, every agent's smoke run", README)
+    assert said and said.group(1) == collected.group(1), "the README's test count is not the suite's"
 
 
 def test_pip_install_names_the_submitit_launcher(tmp_path):
