@@ -26,6 +26,9 @@ import math
 import torch
 from torch.optim.radam import radam
 
+# RAdam's options the fused kernel has no equal for: a group with any of them set takes torch's step.
+TORCH_STEP_OPTIONS = ("weight_decay", "maximize", "differentiable", "capturable", "decoupled_weight_decay")
+
 
 class FusedRAdam(torch.optim.RAdam):
     """``torch.optim.RAdam`` (the same arguments; ``foreach`` by default) with the fused rectified step.
@@ -57,14 +60,13 @@ class FusedRAdam(torch.optim.RAdam):
             rho_inf = 2 / (1 - beta2) - 1
             bc2 = 1 - beta2**t
             rho_t = rho_inf - 2 * t * beta2**t / bc2
-            options = ("weight_decay", "maximize", "differentiable", "capturable", "decoupled_weight_decay")
-            fusable = (rho_t > 5 and not has_complex and not any(group[k] for k in options)
+            fusable = (rho_t > 5 and not has_complex and not any(group[k] for k in TORCH_STEP_OPTIONS)
                        and all(p.is_cpu and p.stride() == g.stride() == m.stride() == v.stride()
                                for p, g, m, v in zip(params, grads, exp_avgs, exp_avg_sqs))
                        and all(s.item() + 1 == t for s in steps))
             if not fusable:
                 radam(params, grads, exp_avgs, exp_avg_sqs, steps, beta1=beta1, beta2=beta2, lr=group["lr"],
-                      eps=group["eps"], has_complex=has_complex, **{k: group[k] for k in ("foreach", *options)})
+                      eps=group["eps"], has_complex=has_complex, **{k: group[k] for k in ("foreach", *TORCH_STEP_OPTIONS)})
                 continue
             rect = math.sqrt((rho_t - 4) * (rho_t - 2) * rho_inf / ((rho_inf - 4) * (rho_inf - 2) * rho_t))
             torch._foreach_add_(steps, 1)
