@@ -167,8 +167,12 @@ def _main(cfg: DictConfig) -> None:
     if OmegaConf.load(run / "config.yaml").agent.curiosity == "none":
         raise ConfigError(f"run={cfg.run} has no curiosity model to probe (agent without pre-training); "
                           "pass a run of agent=icm, iscm or iscm_reg")
-    if not (run / "checkpoints" / "pretrain_final.pt").exists():
+    final = run / "checkpoints" / "pretrain_final.pt"
+    if not final.exists():
         raise ConfigError(f"run={cfg.run} has no finished pre-training (checkpoints/pretrain_final.pt)")
+    if "updater" not in torch.load(final, map_location="cpu", weights_only=False, mmap=True):
+        raise ConfigError(f"run={cfg.run}'s pre-training was restored from an export (pretrained.pt: no curiosity "
+                          "models); probe a run whose pre-training ran on this machine")
     print(table(probe(run, int(cfg.episodes), int(cfg.seed))))
 
 

@@ -4,7 +4,10 @@
 ``seed`` (outer) and ``agent`` (inner), so the first seed of every agent is done before the second
 begins. Each run's directory is ``<root>/<preset>/<agent>/seed<seed>``; the trainer is called with
 ``resume=true``, so a finished stage is skipped and an interrupted one continues from its last
-checkpoint: run the same command again after a kill and the study goes on.
+checkpoint: run the same command again after a kill and the study goes on. Each finished stage's
+small files (and pre-training's networks) are copied to ``<results>/<preset>/<agent>/seed<seed>``
+at once; on a machine without the run's directory the trainer rebuilds it from there, so a study
+committed stage by stage goes on from a fresh clone.
 
 The seven variants of the paper (Table I, Figs. 3 and 4) come from four trainer runs a seed:
 ``ddpg`` fine-tunes from scratch with its random encoder frozen (the reference), ``ddpg_enc``
@@ -47,13 +50,16 @@ def run_dir(root: str | Path, preset: str, agent: str, seed: int | str) -> Path:
     return Path(root) / preset / agent / f"seed{seed}"
 
 
-def run_state(path: Path, agent: str) -> str:
-    """``done`` (every stage finished), ``partial`` (something to resume) or ``new``."""
-    summary = path / "summary.json"
+def run_state(path: Path, agent: str, exported: Path) -> str:
+    """``done`` (every stage finished), ``partial`` (something to resume) or ``new``, from the run's
+    directory ``path`` or, where this machine has none, from its ``exported`` small files (which
+    the trainer restores it from)."""
+    where = path if (path / "config.yaml").exists() else exported
+    summary = where / "summary.json"
     finished = set(json.loads(summary.read_text())) if summary.exists() else set()
     if finished >= set(AGENT_STAGES[agent]):
         return "done"
-    return "partial" if (path / "config.yaml").exists() else "new"
+    return "partial" if (where / "config.yaml").exists() else "new"
 
 
 def train_command(cfg: DictConfig) -> list[str]:
@@ -88,7 +94,8 @@ def check_study(cfg: DictConfig) -> None:
 @exit_on_config_error
 def _main(cfg: DictConfig) -> None:
     check_study(cfg)
-    states = {(a, s): run_state(run_dir(cfg.root, cfg.preset.name, a, s), a)
+    states = {(a, s): run_state(run_dir(cfg.root, cfg.preset.name, a, s), a,
+                                run_dir(cfg.results, cfg.preset.name, a, s))
               for s in range(int(cfg.seeds)) for a in cfg.agents}
     for (agent, seed), state in states.items():
         print(f"{agent:>9} seed {seed}: {state}")

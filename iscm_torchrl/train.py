@@ -15,7 +15,10 @@ Run directory ``run_dir`` (default ``runs/<task>/<agent>/seed<seed>``): ``config
 ``logs/<stage>/scalars/<metric>.csv`` (TorchRL's CSV logger: one file a metric, lines
 ``frames,value``), ``checkpoints/<stage>.pt`` (periodic, atomic) and ``<stage>_final.pt``,
 ``summary.json``, and ``provenance.json`` (time, commit and machine of every start). Stages:
-``pretrain``, ``finetune_full``, ``finetune_pr``, ``finetune_scratch``.
+``pretrain``, ``finetune_full``, ``finetune_pr``, ``finetune_scratch``. With ``export_dir``, each
+finished stage's small files (and pre-training's networks, ``pretrained.pt``) are copied there at
+once, and ``resume=true`` rebuilds a ``run_dir`` this machine lacks from them
+(:func:`export_small_files`, :func:`restore_exported`).
 
 Metrics (CSV names): ``train/episode_reward`` (extrinsic, every finished episode, also in
 pre-training), ``train/success``, ``train/<loss or metric>`` (means over the updates of ``log_every`` frames;
@@ -414,16 +417,17 @@ def check_snapshot(cfg: DictConfig, snapshot: Path) -> None:
                               f"{cfg.preset[key]}): use the snapshot's preset")
 
 
-def check_resume(cfg: DictConfig, run_dir: Path) -> None:
-    """Raise ConfigError where ``resume=true`` would continue a run made with another agent or preset."""
+def check_resume(cfg: DictConfig, run_dir: Path, option: str = "run_dir") -> None:
+    """Raise ConfigError where ``resume=true`` would continue a run made with another agent or preset
+    (``run_dir``: the run's directory, or with ``option="export_dir"`` the export it is restored from)."""
     saved = run_dir / "config.yaml"
     if not (cfg.resume and saved.exists()):
         return
     old = OmegaConf.load(saved)
     for key in ("agent", "preset"):
         if old[key].name != cfg[key].name:
-            raise ConfigError(f"run_dir {run_dir} holds a run with {key}={old[key].name}; resume it with "
-                              f"{key}={old[key].name} or pick another run_dir")
+            raise ConfigError(f"{option} {run_dir} holds a run with {key}={old[key].name}; resume it with "
+                              f"{key}={old[key].name} or pick another {option}")
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:
@@ -434,17 +438,25 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     check_writable_dir(run_dir, "run_dir")
     if cfg.export_dir:
         check_writable_dir(Path(cfg.export_dir), "export_dir")
+    # resume=true where this machine lost the run but its export holds finished stages: go on from those
+    restore = Path(cfg.export_dir) if (cfg.resume and cfg.export_dir and not (run_dir / "config.yaml").exists()
+                                       and (Path(cfg.export_dir) / "summary.json").exists()) else None
     snapshot = default_snapshot(cfg, run_dir)
     if cfg.stage == "eval" or (cfg.stage == "finetune" and cfg.agent.curiosity != "none"):
-        check_snapshot(cfg, snapshot)
+        restored = restore is not None and not cfg.snapshot and cfg.agent.curiosity != "none"
+        check_snapshot(cfg, restore / PRETRAINED if restored else snapshot)
     if not cfg.resume and (run_dir / "config.yaml").exists():
         raise ConfigError(f"run_dir {run_dir} holds a run already; continue it with resume=true or pick another "
                           "run_dir")
-    check_resume(cfg, run_dir)
+    if restore is not None:
+        check_resume(cfg, restore, "export_dir")
+        restore_exported(restore, run_dir)
+    else:
+        check_resume(cfg, run_dir)
     summary_path = run_dir / "summary.json"
     if cfg.resume and cfg.stage != "eval" and summary_path.exists():
         done = json.loads(summary_path.read_text())
-        if all(st in done and (run_dir / "checkpoints" / f"{st}_final.pt").exists() for st in stages_for(cfg)):
+        if all(st in done for st in stages_for(cfg)):
             if cfg.export_dir and not (Path(cfg.export_dir) / "summary.json").exists():
                 export_small_files(run_dir, Path(cfg.export_dir))
             return done  # finished: nothing to run, nothing rewritten (a study's sweep passes over it)
@@ -458,9 +470,13 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     if cfg.stage == "eval":
         summary["eval"] = _eval_snapshot(cfg, snapshot)
     for stage in stages_for(cfg):
+        if cfg.resume and stage in summary:  # finished in an earlier start (summary.json lists finished stages)
+            continue
         uses_snapshot = stage in ("finetune_full", "finetune_pr")
         summary[stage] = run_stage(cfg, run_dir, stage, snapshot if uses_snapshot else None)
         _write_atomic(summary_path, json.dumps(summary, indent=2))
+        if cfg.export_dir:  # each finished stage, at once: a lost machine loses only the stage in progress
+            export_small_files(run_dir, Path(cfg.export_dir))
     _write_atomic(summary_path, json.dumps(summary, indent=2))
     if cfg.export_dir:
         export_small_files(run_dir, Path(cfg.export_dir))
@@ -468,15 +484,39 @@ def run(cfg: DictConfig) -> dict[str, Any]:
 
 
 EXPORTED = ("config.yaml", "summary.json", "provenance.json")
+PRETRAINED = "pretrained.pt"  # in an export: what a fine-tuning takes of the finished pre-training
 
 
 def export_small_files(run_dir: Path, out: Path) -> None:
-    """Copy what a report needs of a finished run (``config.yaml``, ``summary.json``,
-    ``provenance.json``, ``logs/**/*.csv``; no checkpoints) to ``out``, replacing what was there."""
+    """Copy what a report needs of a run's finished stages (``config.yaml``, ``summary.json``,
+    ``provenance.json``, ``logs/**/*.csv``) to ``out``, replacing what was there; once pre-training
+    has finished, also its networks that fine-tuning reads (:data:`PRETRAINED`: the encoder, the
+    actor and the critic's trunk, about 5 MB at preset=cpu; no optimizer, curiosity models or replay
+    buffer), so that :func:`restore_exported` can continue the run on another machine."""
     shutil.rmtree(out, ignore_errors=True)
     for rel in [*EXPORTED, *(p.relative_to(run_dir) for p in sorted((run_dir / "logs").rglob("*.csv")))]:
         (out / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(run_dir / rel, out / rel)
+    final = run_dir / "checkpoints" / "pretrain_final.pt"
+    if final.exists():
+        state = checkpoint.load(final)
+        modules = dict(state["modules"])
+        modules["critic"] = {k: v for k, v in modules["critic"].items() if k.startswith("module.trunk.")}
+        checkpoint.save_atomic(out / PRETRAINED, {"modules": modules, "config": state["config"],
+                                                 "summary": state["summary"]})
+
+
+def restore_exported(exported: Path, run_dir: Path) -> None:
+    """Rebuild ``run_dir`` from :func:`export_small_files`' ``exported`` copy: its finished stages,
+    and pre-training's networks as ``checkpoints/pretrain_final.pt``, so that ``resume=true`` goes on
+    with the next stage."""
+    for path in sorted(exported.rglob("*")):
+        if path.is_file() and path.name != PRETRAINED:
+            (run_dir / path.relative_to(exported)).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(path, run_dir / path.relative_to(exported))
+    if (exported / PRETRAINED).exists():
+        (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(exported / PRETRAINED, run_dir / "checkpoints" / "pretrain_final.pt")
 
 
 def _record_provenance(path: Path) -> None:

@@ -96,3 +96,33 @@ def test_bad_input_is_refused_before_the_simulator_stack_loads(command, arg, tmp
     r = subprocess.run([PY, "-c", REFUSE_AND_LIST_IMPORTS, command, arg, *HEAVY], capture_output=True, text=True,
                        timeout=120, cwd=tmp_path)
     assert r.stdout.split() == ["2"], (r.stdout, r.stderr[-1500:])
+
+
+def _refused(args: list[str], cwd) -> str:
+    r = subprocess.run([PY, "-m", *args], capture_output=True, text=True, timeout=180, cwd=cwd)
+    assert r.returncode == 2, (r.returncode, r.stderr[-1500:])
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARNING" not in ln]
+    assert len(lines) == 1, r.stderr[-1500:]
+    return lines[0]
+
+
+def test_resume_from_an_export_of_another_agent_is_refused_and_nothing_restored(tmp_path):
+    exported = tmp_path / "export"
+    exported.mkdir()
+    (exported / "config.yaml").write_text("agent:\n  name: icm\npreset:\n  name: smoke\n")
+    (exported / "summary.json").write_text('{"pretrain": {}}')
+    line = _refused(["iscm_torchrl.train", "preset=smoke", "agent=iscm", "resume=true", f"run_dir={tmp_path / 'run'}",
+                     f"export_dir={exported}"], tmp_path)
+    assert "holds a run with agent=icm" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["export"], "something was restored"
+
+
+def test_probe_refuses_a_pretraining_restored_from_its_export(tmp_path):
+    import torch
+
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yaml").write_text("agent:\n  curiosity: iscm\n")
+    torch.save({"modules": {}, "config": {}, "summary": {}}, run / "checkpoints" / "pretrain_final.pt")
+    line = _refused(["iscm_torchrl.probe", f"run={run}"], tmp_path)
+    assert "restored from an export (pretrained.pt: no curiosity models)" in line

@@ -1,11 +1,13 @@
 """A run killed and resumed ends bit for bit where an uninterrupted run with the same seed ends:
 weights, optimizer states, RNG states, counters, evaluations and logs, killed inside pre-training,
-between the stages and inside a fine-tuning (iscm_torchrl.resume replays the recorded frames).
+between the stages and inside a fine-tuning (iscm_torchrl.resume replays the recorded frames), and
+one whose machine was lost after pre-training, continued from its export_dir alone.
 Also: a checkpoint keeps the replay buffer's contents, including the transitions the n-step
 transform holds back."""
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -106,6 +108,40 @@ def test_killed_inside_pretraining_between_stages_and_inside_finetuning_ends_as_
     for stage in summary_a:
         summary_a[stage].pop("seconds"), summary_b[stage].pop("seconds")
     assert summary_a == summary_b
+
+
+def test_a_run_lost_after_pretraining_goes_on_from_its_export_as_uninterrupted(uninterrupted, tmp_path):
+    """The machine is replaced during the first fine-tuning: only ``export_dir`` (the small files
+    and pretrained.pt, exported as pre-training finished) is left, and ``resume=true`` gives the
+    uninterrupted run's fine-tunings without pre-training again."""
+    run_dir, exported = tmp_path / "run", tmp_path / "export"
+    _kill_when(_train(run_dir, f"export_dir={exported}"), lambda: (exported / "pretrained.pt").exists())
+    assert set(json.loads((exported / "summary.json").read_text())) == {"pretrain"}
+    slim = torch.load(exported / "pretrained.pt", weights_only=False)
+    assert set(slim) == {"modules", "config", "summary"}  # no optimizer, curiosity models or buffer
+    assert slim["modules"]["critic"] and all(k.startswith("module.trunk.") for k in slim["modules"]["critic"])
+    shutil.rmtree(run_dir)
+    proc = _train(run_dir, "resume=true", f"export_dir={exported}")
+    assert proc.wait(timeout=900) == 0, proc.stderr.read()[-2000:]
+    assert "updater" not in torch.load(run_dir / "checkpoints" / "pretrain_final.pt", weights_only=False)  # not rerun
+
+    for name in ("finetune_full_final.pt", "finetune_pr_final.pt"):
+        a = _flat(torch.load(uninterrupted / "checkpoints" / name, weights_only=False))
+        b = _flat(torch.load(run_dir / "checkpoints" / name, weights_only=False))
+        compared = [k for k in a if "seconds" not in k and not k.startswith("/config")]
+        assert any(k.startswith("/updater/") for k in compared)
+        differ = [k for k in compared if not _same(a[k], b.get(k))]
+        assert not differ, f"{name}: {len(differ)} entries differ, e.g. {differ[:5]}"
+    logs = sorted(p.relative_to(uninterrupted) for p in (uninterrupted / "logs").rglob("*.csv"))
+    assert logs == sorted(p.relative_to(exported) for p in (exported / "logs").rglob("*.csv"))
+    for rel in logs:
+        if rel.name != "fps.csv":
+            assert (uninterrupted / rel).read_text() == (exported / rel).read_text(), rel
+    summary_a, summary_b = (json.loads((d / "summary.json").read_text()) for d in (uninterrupted, exported))
+    for stage in summary_a:
+        summary_a[stage].pop("seconds"), summary_b[stage].pop("seconds")
+    assert summary_a == summary_b
+    assert len(json.loads((exported / "provenance.json").read_text())) == 2  # both starts named
 
 
 def test_a_checkpoint_keeps_the_buffer_and_the_n_step_transitions_held_back(tmp_path):

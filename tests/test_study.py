@@ -21,7 +21,7 @@ def test_study_runs_each_seed_then_skips_what_is_done(tmp_path):
     for seed in (0, 1):
         path = run_dir(tmp_path, "smoke", "ddpg", seed)
         assert json.loads((path / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
-        assert run_state(path, "ddpg") == "done"
+        assert run_state(path, "ddpg", tmp_path / "nowhere") == "done"
         assert (tmp_path / "results" / "smoke" / "ddpg" / f"seed{seed}" / "summary.json").exists()  # exported
     before = (run_dir(tmp_path, "smoke", "ddpg", 0) / "provenance.json").read_text()
     r = study(*args)
@@ -31,14 +31,27 @@ def test_study_runs_each_seed_then_skips_what_is_done(tmp_path):
 
 
 def test_run_state_new_partial_done(tmp_path):
-    path = run_dir(tmp_path, "cpu", "iscm", 0)
-    assert run_state(path, "iscm") == "new"
+    path, exported = run_dir(tmp_path, "cpu", "iscm", 0), run_dir(tmp_path / "results", "cpu", "iscm", 0)
+    assert run_state(path, "iscm", exported) == "new"
     path.mkdir(parents=True)
     (path / "config.yaml").write_text("{}")
     (path / "summary.json").write_text(json.dumps({"pretrain": {}}))
-    assert run_state(path, "iscm") == "partial"
+    assert run_state(path, "iscm", exported) == "partial"
     (path / "summary.json").write_text(json.dumps({s: {} for s in ("pretrain", "finetune_full", "finetune_pr")}))
-    assert run_state(path, "iscm") == "done"
+    assert run_state(path, "iscm", exported) == "done"
+
+
+def test_run_state_of_a_run_this_machine_lost_is_its_exports(tmp_path):
+    path, exported = run_dir(tmp_path, "cpu", "iscm", 0), run_dir(tmp_path / "results", "cpu", "iscm", 0)
+    exported.mkdir(parents=True)
+    (exported / "config.yaml").write_text("{}")
+    (exported / "summary.json").write_text(json.dumps({"pretrain": {}}))
+    assert run_state(path, "iscm", exported) == "partial"  # the trainer restores it and goes on
+    (exported / "summary.json").write_text(json.dumps({s: {} for s in ("pretrain", "finetune_full", "finetune_pr")}))
+    assert run_state(path, "iscm", exported) == "done"
+    path.mkdir(parents=True)  # a run directory of this machine is what the trainer resumes
+    (path / "config.yaml").write_text("{}")
+    assert run_state(path, "iscm", exported) == "partial"
 
 
 def test_dry_run_names_the_trainer_multirun_seed_outermost(tmp_path):

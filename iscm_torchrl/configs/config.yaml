@@ -14,7 +14,9 @@ seed: 0
 run_dir: runs/${task.name}/${agent.name}/seed${seed}
 resume: false                  # true: continue the run in run_dir from its last checkpoint
 snapshot: null                 # finetune/eval: a checkpoint file; default: run_dir's pre-training one
-export_dir: null               # a finished run's small files (config, summary, provenance, CSV logs) copied here
+# export_dir: each finished stage's small files (config, summary, provenance, CSV logs; pretrained.pt,
+# pre-training's networks) are copied there; resume=true rebuilds a lost run_dir from them
+export_dir: null
 threads: null                  # torch's CPU threads; null: torch's default (the cores)
 logger:
   tensorboard: false           # CSV is always written; these are optional (torchrl loggers)
