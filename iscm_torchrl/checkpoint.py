@@ -6,8 +6,9 @@ to a temporary file and renamed over the old one. The replay buffer itself lives
 ``<name>.replay/`` (TorchRL's ``LazyMemmapStorage``, see :func:`replay_dir`): each transition is
 written there once, when it is added, so a checkpoint writes only the buffer's small metadata,
 never its contents again. A resumed run maps the same files and takes the length and cursor of its
-``.pt``: what was added after that checkpoint is ignored, and overwritten as the run goes on. That is exact while the buffer holds
-every transition of the stage (no wrap-around: all presets but ``paper``'s pre-training).
+``.pt``: what was added after that checkpoint is ignored, and overwritten as the run goes on. That
+is exact while the buffer holds every transition of the stage (no wrap-around: all presets but
+``paper``'s pre-training).
 """
 
 from __future__ import annotations

@@ -65,8 +65,9 @@ class FusedRAdam(torch.optim.RAdam):
                                for p, g, m, v in zip(params, grads, exp_avgs, exp_avg_sqs))
                        and all(s.item() + 1 == t for s in steps))
             if not fusable:
+                options = {k: group[k] for k in ("foreach", *TORCH_STEP_OPTIONS)}
                 radam(params, grads, exp_avgs, exp_avg_sqs, steps, beta1=beta1, beta2=beta2, lr=group["lr"],
-                      eps=group["eps"], has_complex=has_complex, **{k: group[k] for k in ("foreach", *TORCH_STEP_OPTIONS)})
+                      eps=group["eps"], has_complex=has_complex, **options)
                 continue
             rect = math.sqrt((rho_t - 4) * (rho_t - 2) * rho_inf / ((rho_inf - 4) * (rho_inf - 2) * rho_t))
             torch._foreach_add_(steps, 1)

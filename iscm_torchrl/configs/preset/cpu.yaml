@@ -20,4 +20,4 @@ log_every: 200            # frames between log lines of the update metrics
 eval_episodes: 5
 checkpoint_every: 2000
 precision: bf16           # bf16 autocast where the CPU or GPU has it, else fp32 | fp32
-radam: fused              # RAdam's rectified steps in PyTorch's fused Adam kernel (CPU weights) | foreach: torch.optim.RAdam
+radam: fused              # fused: RAdam's rectified steps in the fused Adam kernel (CPU) | foreach: torch.optim.RAdam

@@ -19,4 +19,4 @@ log_every: 50
 eval_episodes: 1
 checkpoint_every: 100    # frames
 precision: bf16           # bf16 autocast where the CPU or GPU has it, else fp32 | fp32
-radam: fused              # RAdam's rectified steps in PyTorch's fused Adam kernel (CPU weights) | foreach: torch.optim.RAdam
+radam: fused              # fused: RAdam's rectified steps in the fused Adam kernel (CPU) | foreach: torch.optim.RAdam
