@@ -170,7 +170,12 @@ def _main(cfg: DictConfig) -> None:
     final = run / "checkpoints" / "pretrain_final.pt"
     if not final.exists():
         raise ConfigError(f"run={cfg.run} has no finished pre-training (checkpoints/pretrain_final.pt)")
-    if "updater" not in torch.load(final, map_location="cpu", weights_only=False, mmap=True):
+    try:
+        state = torch.load(final, map_location="cpu", weights_only=False, mmap=True)
+    except Exception as e:
+        raise ConfigError(f"run={cfg.run}: checkpoints/pretrain_final.pt is not a checkpoint of this trainer "
+                          f"({type(e).__name__})") from None
+    if "updater" not in state:
         raise ConfigError(f"run={cfg.run}'s pre-training was restored from an export (pretrained.pt: no curiosity "
                           "models); probe a run whose pre-training ran on this machine")
     print(table(probe(run, int(cfg.episodes), int(cfg.seed))))

@@ -55,7 +55,8 @@ def policy_checkpoint(run: Path, stage: str) -> Path:
     path = run / "checkpoints" / f"{stage}_final.pt"
     if not path.exists():
         done = [s for s in STAGE_NAMES if (run / "checkpoints" / f"{s}_final.pt").exists()]
-        raise FileNotFoundError(f"{path} does not exist; finished stages in {run}: {', '.join(done) or 'none'}")
+        raise FileNotFoundError(f"{path} does not exist; stages with their final networks in {run}: "
+                                f"{', '.join(done) or 'none'} (a run rebuilt from its export has pre-training's only)")
     return path
 
 

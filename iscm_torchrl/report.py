@@ -1,8 +1,8 @@
 """The study's figures, tables and claim checks, from its runs' committed small files.
 
 ``python -m iscm_torchrl.report preset=study`` reads ``<root>/<preset>/<agent>/seed<seed>/``
-(default root ``results/``, where the study copies each finished run's config, summary,
-provenance and CSV logs; a run directory of :mod:`iscm_torchrl.study` has the same layout) and
+(default root ``results/``, where the study copies each run's config, summary, provenance and CSV
+logs as each stage finishes; a run directory of :mod:`iscm_torchrl.study` has the same layout) and
 writes, the same bytes from the same inputs:
 
 - ``fig2_pretrain_extrinsic.png``: extrinsic episode return monitored (never used) during

@@ -379,7 +379,9 @@ class _EnvFactory:
 
 # -- entry point -----------------------------------------------------------------------------------
 def stages_for(cfg: DictConfig) -> list[str]:
-    """The stages a config runs, in order."""
+    """The stages a config trains, in order (``stage=eval`` trains none)."""
+    if cfg.stage == "eval":
+        return []
     if cfg.agent.curiosity == "none":
         return [] if cfg.stage == "pretrain" else ["finetune_scratch"]
     if cfg.stage == "all":
@@ -436,51 +438,69 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     check_config(cfg)
     run_dir = Path(cfg.run_dir)
     check_writable_dir(run_dir, "run_dir")
-    if cfg.export_dir:
-        check_writable_dir(Path(cfg.export_dir), "export_dir")
+    export = Path(cfg.export_dir) if cfg.export_dir else None
+    if export is not None:
+        check_writable_dir(export, "export_dir")
+        check_apart(run_dir, export)
+    has_run, exported = (run_dir / "config.yaml").exists(), export is not None and (export / "summary.json").exists()
+    for option, path, there in (("run_dir", run_dir, has_run), ("export_dir", export, exported)):
+        if there and not cfg.resume:
+            raise ConfigError(f"{option} {path} holds a run already; continue it with resume=true or pick another "
+                              f"{option}")
     # resume=true where this machine lost the run but its export holds finished stages: go on from those
-    restore = Path(cfg.export_dir) if (cfg.resume and cfg.export_dir and not (run_dir / "config.yaml").exists()
-                                       and (Path(cfg.export_dir) / "summary.json").exists()) else None
+    restore = export if cfg.resume and exported and not has_run else None
+    source = restore or run_dir  # where the run's finished stages are listed
+    check_resume(cfg, source, "export_dir" if restore else "run_dir")
+    listed = cfg.resume and (source / "summary.json").exists()
+    done = json.loads((source / "summary.json").read_text()) if listed else {}
+    todo = [st for st in stages_for(cfg) if st not in done]
     snapshot = default_snapshot(cfg, run_dir)
-    if cfg.stage == "eval" or (cfg.stage == "finetune" and cfg.agent.curiosity != "none"):
+    fine_tunes = any(st in ("finetune_full", "finetune_pr") for st in todo)
+    if cfg.stage == "eval" or (fine_tunes and "pretrain" not in todo):  # the networks they start from exist
         restored = restore is not None and not cfg.snapshot and cfg.agent.curiosity != "none"
         check_snapshot(cfg, restore / PRETRAINED if restored else snapshot)
-    if not cfg.resume and (run_dir / "config.yaml").exists():
-        raise ConfigError(f"run_dir {run_dir} holds a run already; continue it with resume=true or pick another "
-                          "run_dir")
-    if restore is not None:
-        check_resume(cfg, restore, "export_dir")
-        restore_exported(restore, run_dir)
-    else:
-        check_resume(cfg, run_dir)
-    summary_path = run_dir / "summary.json"
-    if cfg.resume and cfg.stage != "eval" and summary_path.exists():
-        done = json.loads(summary_path.read_text())
-        if all(st in done for st in stages_for(cfg)):
-            if cfg.export_dir and not (Path(cfg.export_dir) / "summary.json").exists():
-                export_small_files(run_dir, Path(cfg.export_dir))
-            return done  # finished: nothing to run, nothing rewritten (a study's sweep passes over it)
+    if listed and not todo and cfg.stage != "eval":  # finished: nothing to run (a study's sweep passes over it)
+        if export is not None and restore is None and not _same_summary(export, done):
+            export_small_files(run_dir, export)  # an export that missed the last stage (killed in between)
+        return done
     _check_rendering()
+    if restore is not None:
+        restore_exported(restore, run_dir)
     if cfg.threads is not None:
         torch.set_num_threads(int(cfg.threads))
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     _record_provenance(run_dir / "provenance.json")
-    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    summary = dict(done)
     if cfg.stage == "eval":
         summary["eval"] = _eval_snapshot(cfg, snapshot)
-    for stage in stages_for(cfg):
-        if cfg.resume and stage in summary:  # finished in an earlier start (summary.json lists finished stages)
-            continue
+        _stage_done(run_dir, summary, export)
+    for stage in todo:
         uses_snapshot = stage in ("finetune_full", "finetune_pr")
         summary[stage] = run_stage(cfg, run_dir, stage, snapshot if uses_snapshot else None)
-        _write_atomic(summary_path, json.dumps(summary, indent=2))
-        if cfg.export_dir:  # each finished stage, at once: a lost machine loses only the stage in progress
-            export_small_files(run_dir, Path(cfg.export_dir))
-    _write_atomic(summary_path, json.dumps(summary, indent=2))
-    if cfg.export_dir:
-        export_small_files(run_dir, Path(cfg.export_dir))
+        _stage_done(run_dir, summary, export)  # at once: a lost machine loses only the stage in progress
     return summary
+
+
+def check_apart(run_dir: Path, export: Path) -> None:
+    """Raise ConfigError where ``export_dir`` and ``run_dir`` are one directory or one holds the
+    other (an export replaces its whole directory)."""
+    r, e = run_dir.resolve(), export.resolve()
+    if r == e or r in e.parents or e in r.parents:
+        raise ConfigError(f"export_dir {export} and run_dir {run_dir} overlap; allowed: two directories apart, "
+                          "neither inside the other")
+
+
+def _same_summary(export: Path, summary: dict) -> bool:
+    path = export / "summary.json"
+    return path.exists() and json.loads(path.read_text()) == summary
+
+
+def _stage_done(run_dir: Path, summary: dict, export: Path | None) -> None:
+    """Write ``summary.json`` (the stages finished so far) and, with ``export``, export the run."""
+    _write_atomic(run_dir / "summary.json", json.dumps(summary, indent=2))
+    if export is not None:
+        export_small_files(run_dir, export)
 
 
 EXPORTED = ("config.yaml", "summary.json", "provenance.json")
@@ -492,24 +512,32 @@ def export_small_files(run_dir: Path, out: Path) -> None:
     ``provenance.json``, ``logs/**/*.csv``) to ``out``, replacing what was there; once pre-training
     has finished, also its networks that fine-tuning reads (:data:`PRETRAINED`: the encoder, the
     actor and the critic's trunk, about 5 MB at preset=cpu; no optimizer, curiosity models or replay
-    buffer), so that :func:`restore_exported` can continue the run on another machine."""
-    shutil.rmtree(out, ignore_errors=True)
+    buffer), so that :func:`restore_exported` can continue the run on another machine. Built beside
+    ``out`` and renamed into place: a kill leaves the old export or the new one, whole."""
+    tmp, old = out.with_name(out.name + ".tmp"), out.with_name(out.name + ".old")
+    shutil.rmtree(tmp, ignore_errors=True)
     for rel in [*EXPORTED, *(p.relative_to(run_dir) for p in sorted((run_dir / "logs").rglob("*.csv")))]:
-        (out / rel).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(run_dir / rel, out / rel)
+        (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(run_dir / rel, tmp / rel)
     final = run_dir / "checkpoints" / "pretrain_final.pt"
     if final.exists():
         state = checkpoint.load(final)
         modules = dict(state["modules"])
         modules["critic"] = {k: v for k, v in modules["critic"].items() if k.startswith("module.trunk.")}
-        checkpoint.save_atomic(out / PRETRAINED, {"modules": modules, "config": state["config"],
+        checkpoint.save_atomic(tmp / PRETRAINED, {"modules": modules, "config": state["config"],
                                                  "summary": state["summary"]})
+    shutil.rmtree(old, ignore_errors=True)
+    if out.exists():
+        os.replace(out, old)
+    os.replace(tmp, out)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def restore_exported(exported: Path, run_dir: Path) -> None:
     """Rebuild ``run_dir`` from :func:`export_small_files`' ``exported`` copy: its finished stages,
     and pre-training's networks as ``checkpoints/pretrain_final.pt``, so that ``resume=true`` goes on
-    with the next stage."""
+    with the next stage (the fine-tuned networks are not exported: ``record`` and ``stage=eval``
+    need a fine-tuning that ran on this machine)."""
     for path in sorted(exported.rglob("*")):
         if path.is_file() and path.name != PRETRAINED:
             (run_dir / path.relative_to(exported)).parent.mkdir(parents=True, exist_ok=True)

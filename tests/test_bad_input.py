@@ -117,6 +117,22 @@ def test_resume_from_an_export_of_another_agent_is_refused_and_nothing_restored(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["export"], "something was restored"
 
 
+def test_export_dir_in_use_is_refused_and_nothing_created(tmp_path):
+    exported = tmp_path / "export"
+    exported.mkdir()
+    (exported / "config.yaml").write_text("agent:\n  name: iscm\npreset:\n  name: smoke\n")
+    (exported / "summary.json").write_text('{"pretrain": {}}')  # finished pre-training, no pretrained.pt
+    train = ["iscm_torchrl.train", "preset=smoke", "agent=iscm", f"run_dir={tmp_path / 'run'}"]
+    assert "holds a run already; continue it with resume=true" in _refused([*train, f"export_dir={exported}"],
+                                                                            tmp_path)
+    line = _refused([*train, "resume=true", f"export_dir={exported}"], tmp_path)  # nothing to fine-tune from
+    assert "needs a pre-training snapshot" in line and "pretrained.pt does not exist" in line
+    line = _refused([*train, f"export_dir={tmp_path / 'run' / 'export'}"], tmp_path)
+    assert "overlap; allowed: two directories apart" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["export"], "something was created"
+    assert sorted(p.name for p in exported.iterdir()) == ["config.yaml", "summary.json"]
+
+
 def test_probe_refuses_a_pretraining_restored_from_its_export(tmp_path):
     import torch
 

@@ -34,7 +34,7 @@ def test_record_bad_input_is_one_line_and_exit_2(tmp_path):
     assert r.returncode == 2 and "not a run directory" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     (tmp_path / "config.yaml").write_text("{}")
     r = run("record", f"run={tmp_path}", "stage=finetune_pr")
-    assert r.returncode == 2 and "finished stages" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and "stages with their final networks" in r.stderr and "Traceback" not in r.stderr
     r = run("record", f"run={tmp_path}", "stage=best")
     assert r.returncode == 2 and "expected one of [pretrain, finetune_full" in r.stderr
     r = run("record", f"run={tmp_path}", "size=0")

@@ -1,7 +1,7 @@
 """A run killed and resumed ends bit for bit where an uninterrupted run with the same seed ends:
 weights, optimizer states, RNG states, counters, evaluations and logs, killed inside pre-training,
 between the stages and inside a fine-tuning (iscm_torchrl.resume replays the recorded frames), and
-one whose machine was lost after pre-training, continued from its export_dir alone.
+one whose machine was lost in its last stage, continued from its export_dir alone.
 Also: a checkpoint keeps the replay buffer's contents, including the transitions the n-step
 transform holds back."""
 
@@ -110,28 +110,38 @@ def test_killed_inside_pretraining_between_stages_and_inside_finetuning_ends_as_
     assert summary_a == summary_b
 
 
-def test_a_run_lost_after_pretraining_goes_on_from_its_export_as_uninterrupted(uninterrupted, tmp_path):
-    """The machine is replaced during the first fine-tuning: only ``export_dir`` (the small files
-    and pretrained.pt, exported as pre-training finished) is left, and ``resume=true`` gives the
-    uninterrupted run's fine-tunings without pre-training again."""
+def _exported_stages(exported: Path) -> set:
+    try:
+        return set(json.loads((exported / "summary.json").read_text()))
+    except (OSError, ValueError):
+        return set()
+
+
+def test_a_run_lost_during_its_last_stage_goes_on_from_its_export_as_uninterrupted(uninterrupted, tmp_path):
+    """The machine is replaced during the second fine-tuning: only ``export_dir`` (the small files
+    and pretrained.pt, exported as each stage finished) is left, and ``resume=true`` runs the one
+    stage left, ending as the uninterrupted run."""
     run_dir, exported = tmp_path / "run", tmp_path / "export"
-    _kill_when(_train(run_dir, f"export_dir={exported}"), lambda: (exported / "pretrained.pt").exists())
-    assert set(json.loads((exported / "summary.json").read_text())) == {"pretrain"}
+    _kill_when(_train(run_dir, f"export_dir={exported}"), lambda: "finetune_full" in _exported_stages(exported))
+    assert _exported_stages(exported) == {"pretrain", "finetune_full"}
     slim = torch.load(exported / "pretrained.pt", weights_only=False)
     assert set(slim) == {"modules", "config", "summary"}  # no optimizer, curiosity models or buffer
     assert slim["modules"]["critic"] and all(k.startswith("module.trunk.") for k in slim["modules"]["critic"])
     shutil.rmtree(run_dir)
     proc = _train(run_dir, "resume=true", f"export_dir={exported}")
     assert proc.wait(timeout=900) == 0, proc.stderr.read()[-2000:]
-    assert "updater" not in torch.load(run_dir / "checkpoints" / "pretrain_final.pt", weights_only=False)  # not rerun
+    # Neither pre-training nor the first fine-tuning ran again: their final checkpoints are not here.
+    assert sorted(p.name for p in (run_dir / "checkpoints").glob("*.pt")) == ["finetune_pr_final.pt",
+                                                                            "pretrain_final.pt"]
+    assert "updater" not in torch.load(run_dir / "checkpoints" / "pretrain_final.pt", weights_only=False)
 
-    for name in ("finetune_full_final.pt", "finetune_pr_final.pt"):
-        a = _flat(torch.load(uninterrupted / "checkpoints" / name, weights_only=False))
-        b = _flat(torch.load(run_dir / "checkpoints" / name, weights_only=False))
-        compared = [k for k in a if "seconds" not in k and not k.startswith("/config")]
-        assert any(k.startswith("/updater/") for k in compared)
-        differ = [k for k in compared if not _same(a[k], b.get(k))]
-        assert not differ, f"{name}: {len(differ)} entries differ, e.g. {differ[:5]}"
+    a = _flat(torch.load(uninterrupted / "checkpoints" / "finetune_pr_final.pt", weights_only=False))
+    b = _flat(torch.load(run_dir / "checkpoints" / "finetune_pr_final.pt", weights_only=False))
+    compared = [k for k in a if "seconds" not in k and not k.startswith("/config")]
+    assert compared == [k for k in b if "seconds" not in k and not k.startswith("/config")]
+    assert any(k.startswith("/updater/") for k in compared)
+    differ = [k for k in compared if not _same(a[k], b[k])]
+    assert not differ, f"{len(differ)} entries differ, e.g. {differ[:5]}"
     logs = sorted(p.relative_to(uninterrupted) for p in (uninterrupted / "logs").rglob("*.csv"))
     assert logs == sorted(p.relative_to(exported) for p in (exported / "logs").rglob("*.csv"))
     for rel in logs:
@@ -142,6 +152,7 @@ def test_a_run_lost_after_pretraining_goes_on_from_its_export_as_uninterrupted(u
         summary_a[stage].pop("seconds"), summary_b[stage].pop("seconds")
     assert summary_a == summary_b
     assert len(json.loads((exported / "provenance.json").read_text())) == 2  # both starts named
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["export", "run"]  # no export left half-built
 
 
 def test_a_checkpoint_keeps_the_buffer_and_the_n_step_transitions_held_back(tmp_path):

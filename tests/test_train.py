@@ -150,6 +150,8 @@ def test_config_composition():
         assert paper.preset.encoder == "paper" and paper.preset.pretrain_frames == 200000
         assert stages_for(compose("config", overrides=["agent=ddpg"])) == ["finetune_scratch"]
         assert stages_for(compose("config", overrides=["stage=finetune", "init=pr"])) == ["finetune_pr"]
+        for agent in ("iscm", "ddpg"):  # an evaluation trains nothing, whether or not the fine-tuning finished
+            assert stages_for(compose("config", overrides=[f"agent={agent}", "stage=eval"])) == []
 
 
 def test_hydra_multirun_runs_locally(tmp_path):

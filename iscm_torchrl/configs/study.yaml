@@ -10,7 +10,7 @@ seeds: 5                             # seeds 0 .. seeds-1
 agents: [ddpg, ddpg_enc, icm, iscm, iscm_reg]  # each pre-training agent gives two variants: init=full and init=pr
 finetune_task: push_out_ceramic
 root: runs/study                     # runs land in <root>/<preset>/<agent>/seed<seed>
-results: results                     # finished runs' small files copied to <results>/<preset>/<agent>/seed<seed>
+results: results                     # each finished stage's small files in <results>/<preset>/<agent>/seed<seed>
 jobs: 2                              # runs side by side (hydra's joblib launcher), each on cores / jobs threads
 progress: true                       # the trainer's tqdm bars
 dry_run: false                       # print the plan and the trainer's command, run nothing
