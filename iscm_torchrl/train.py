@@ -538,10 +538,7 @@ def restore_exported(exported: Path, run_dir: Path) -> None:
     and pre-training's networks as ``checkpoints/pretrain_final.pt``, so that ``resume=true`` goes on
     with the next stage (the fine-tuned networks are not exported: ``record`` and ``stage=eval``
     need a fine-tuning that ran on this machine)."""
-    for path in sorted(exported.rglob("*")):
-        if path.is_file() and path.name != PRETRAINED:
-            (run_dir / path.relative_to(exported)).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(path, run_dir / path.relative_to(exported))
+    shutil.copytree(exported, run_dir, ignore=shutil.ignore_patterns(PRETRAINED), dirs_exist_ok=True)
     if (exported / PRETRAINED).exists():
         (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
         shutil.copyfile(exported / PRETRAINED, run_dir / "checkpoints" / "pretrain_final.pt")
