@@ -280,11 +280,12 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str, str]]:
     return out
 
 
-def iqm_rows(variants: dict) -> list[list[str]]:
-    """Per variant: IQM [95% stratified-bootstrap interval] of the AUC (eval, train) and final return."""
-    return [[v, str(len(m["final_return"])), *(_interval(*iqm_interval(m[k])) for k in
-                                                ("auc_eval", "auc_train", "final_return"))]
-            for v, m in variants.items()]
+def iqm_rows(rows: dict, keys: tuple[str, ...] = ("auc_eval", "auc_train", "final_return"),
+             digits: tuple[int, ...] = (2, 2, 2)) -> list[list[str]]:
+    """Per variant (or agent) of ``rows``: its seeds and the IQM [95% stratified-bootstrap interval]
+    of each statistic in ``keys`` (one value a seed), with ``digits`` decimals each."""
+    return [[v, str(len(m[keys[0]])), *(_interval(*iqm_interval(m[k]), d) for k, d in zip(keys, digits))]
+            for v, m in rows.items()]
 
 
 def _mean_over(curve: np.ndarray, start: float = -np.inf, stop: float = np.inf) -> float:
@@ -498,6 +499,10 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
     header = ["agent", "seeds", "episodes", "extrinsic return", "successes per 100 episodes", "impacts",
               "displacement (m)", "sound"]
     lines += markdown_table(header, rows, "no pre-training run has finished yet")
+    lines += ["", "The same statistics as interquartile means with their 95% stratified-bootstrap intervals:", ""]
+    lines += markdown_table(["agent", "seeds", "IQM impacts", "IQM displacement (m)", "IQM sound"],
+                            iqm_rows(explore, tuple(name for name, _ in EXPLORE), (2, 3, 3)),
+                            "no pre-training run has finished yet")
     lines += ["", "## The paper's claims at this scale", "",
               "Each claim, the difference it rests on (mean ± half-width of the 95% Welch interval), the "
               "probability of improvement P(first > second) over seeds with its 95% stratified-bootstrap "

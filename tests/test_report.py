@@ -86,6 +86,14 @@ def test_report_from_synthetic_runs(tmp_path):
     row = [c.strip() for c in next(ln for ln in text.splitlines() if ln.startswith("| ISCM-PR |")).split("|")]
     assert row[2] == "3" and row[3].startswith("0.01 ±")  # final return (summary)
     assert row[5].startswith("-0.49 ±") and row[6].startswith("0.01 ±")  # AUC eval, AUC train
+    # the exploration statistics' IQM: ICM's impacts are -5, -4, -3 over the seeds (the IQM of three
+    # values is their mean), its displacement 0.1 and sound 0.2 on every seed
+    lines = text.splitlines()
+    table = lines[next(i for i, ln in enumerate(lines) if ln.startswith("| agent | seeds | IQM impacts")):]
+    row = [c.strip() for c in next(ln for ln in table if ln.startswith("| ICM |")).split("|")]
+    assert row[2] == "3" and row[3].startswith("-4.00 [") and row[4].startswith("0.100") and row[5].startswith("0.200")
+    low, high = (float(x) for x in row[3].split("[")[1].rstrip("]").split(","))
+    assert -5.0 <= low < -4.0 < high <= -3.0
     verdicts = {c: v for c, _, _, v in claims(*_rows(root))}
     assert verdicts["Fig. 3: ISCM above ICM"].startswith("holds")
     assert verdicts["Fig. 4: discriminator and regressor comparable (ISCM vs ISCM/Reg)"].startswith("consistent")
