@@ -2,6 +2,8 @@
 
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +11,8 @@ import pytest
 
 from iscm_torchrl.report import auc, binned, claims, compare, make_report, mean_ci, verdict
 from iscm_torchrl.study import AGENT_STAGES
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def test_mean_ci_is_the_student_t_interval():
@@ -164,3 +168,17 @@ def test_the_report_is_the_same_bytes_twice(tmp_path):
         outs.append(out)
     files = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*") if p.is_file())
     assert files and all((outs[0] / f).read_bytes() == (outs[1] / f).read_bytes() for f in files)
+
+
+def test_the_committed_page_and_figures_are_the_rebuild_of_the_committed_runs(tmp_path):
+    """docs/results.md and docs/figures/ are what the README's report command makes from results/
+    (a results/ commit without its rebuilt page fails here)."""
+    docs = tmp_path / "docs"
+    r = subprocess.run([sys.executable, "-m", "iscm_torchrl.report", "preset=study", f"results={docs / 'results.md'}",
+                        f"figures_dir={docs / 'figures'}"], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert (docs / "results.md").read_text() == (REPO / "docs" / "results.md").read_text()
+    made = sorted(p.name for p in (docs / "figures").iterdir())
+    assert made and made == sorted(p.name for p in (REPO / "docs" / "figures").iterdir())
+    for name in made:
+        assert (docs / "figures" / name).read_bytes() == (REPO / "docs" / "figures" / name).read_bytes(), name
