@@ -391,18 +391,28 @@ def stages_for(cfg: DictConfig) -> list[str]:
     return [f"finetune_{cfg.init}"]
 
 
+def snapshot_stage(cfg: DictConfig) -> str:
+    """The stage whose final checkpoint is a run's own snapshot: pre-training (DDPG: its fine-tuning)."""
+    return "pretrain" if cfg.agent.curiosity != "none" else "finetune_scratch"
+
+
 def default_snapshot(cfg: DictConfig, run_dir: Path) -> Path:
-    """``snapshot``, else the run's own: pre-training's final checkpoint (DDPG: its fine-tuning's)."""
+    """``snapshot``, else the run's own: the final checkpoint of :func:`snapshot_stage`."""
     if cfg.snapshot:
         return Path(cfg.snapshot)
-    own = "pretrain_final.pt" if cfg.agent.curiosity != "none" else "finetune_scratch_final.pt"
-    return run_dir / "checkpoints" / own
+    return run_dir / "checkpoints" / f"{snapshot_stage(cfg)}_final.pt"
 
 
-def check_snapshot(cfg: DictConfig, snapshot: Path) -> None:
-    """Raise ConfigError unless ``snapshot`` is a final checkpoint of this trainer with ``cfg``'s networks."""
+def check_snapshot(cfg: DictConfig, snapshot: Path, finished: bool = False) -> None:
+    """Raise ConfigError unless ``snapshot`` is a final checkpoint of this trainer with ``cfg``'s networks
+    (``finished``: the run lists the stage that writes it as done)."""
     if not snapshot.is_file():
         what = "a pre-training snapshot" if cfg.agent.curiosity != "none" else "a trained checkpoint"
+        if finished:  # the stage ran, so its networks were lost, or never came with a rebuilt run
+            raise ConfigError(f"stage={cfg.stage} needs {what}: {snapshot} does not exist, though the run lists "
+                              "its stage as finished (a run rebuilt from export_dir has pre-training's networks "
+                              "only; fine-tuned ones are not exported): train it again in a new run_dir or pass "
+                              "snapshot=<file>")
         raise ConfigError(f"stage={cfg.stage} needs {what}: {snapshot} does not exist; run the stage that makes it "
                           "first or pass snapshot=<file>")
     try:
@@ -458,7 +468,8 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     fine_tunes = any(st in ("finetune_full", "finetune_pr") for st in todo)
     if cfg.stage == "eval" or (fine_tunes and "pretrain" not in todo):  # the networks they start from exist
         restored = restore is not None and not cfg.snapshot and cfg.agent.curiosity != "none"
-        check_snapshot(cfg, restore / PRETRAINED if restored else snapshot)
+        check_snapshot(cfg, restore / PRETRAINED if restored else snapshot,
+                       not cfg.snapshot and snapshot_stage(cfg) in done)
     if listed and not todo and cfg.stage != "eval":  # finished: nothing to run (a study's sweep passes over it)
         if export is not None and restore is None and not _same_summary(export, done):
             export_small_files(run_dir, export)  # an export that missed the last stage (killed in between)

@@ -142,3 +142,15 @@ def test_probe_refuses_a_pretraining_restored_from_its_export(tmp_path):
     torch.save({"modules": {}, "config": {}, "summary": {}}, run / "checkpoints" / "pretrain_final.pt")
     line = _refused(["iscm_torchrl.probe", f"run={run}"], tmp_path)
     assert "restored from an export (pretrained.pt: no curiosity models)" in line
+
+
+def test_eval_of_a_ddpg_run_rebuilt_from_its_export_says_fine_tuned_networks_are_not_exported(tmp_path):
+    exported = tmp_path / "export"
+    exported.mkdir()
+    (exported / "config.yaml").write_text("agent:\n  name: ddpg\npreset:\n  name: smoke\n")
+    (exported / "summary.json").write_text('{"finetune_scratch": {}}')
+    line = _refused(["iscm_torchrl.train", "preset=smoke", "agent=ddpg", "stage=eval", "resume=true",
+                     f"run_dir={tmp_path / 'run'}", f"export_dir={exported}"], tmp_path)
+    assert "finetune_scratch_final.pt does not exist, though the run lists its stage as finished" in line
+    assert "fine-tuned ones are not exported" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["export"], "something was restored"
