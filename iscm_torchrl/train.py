@@ -45,6 +45,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from iscm_torchrl import checkpoint
+from iscm_torchrl.allocator import keep_freed_memory
 from iscm_torchrl.config_check import (CONFIG_DIR, ConfigError, check_config, check_writable_dir, exit_on_config_error,
                                        run_checked)
 from iscm_torchrl.configs.schema import StageName, TaskConfig
@@ -615,6 +616,7 @@ def main() -> None:
     @hydra.main(config_path="configs", config_name="config", version_base="1.3")
     @exit_on_config_error
     def _main(cfg: DictConfig) -> None:
+        keep_freed_memory()  # each update's large tensors reuse the same pages (iscm_torchrl/allocator.py)
         print(json.dumps(run(cfg), indent=2))
 
     try:
