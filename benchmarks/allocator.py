@@ -18,6 +18,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from omegaconf import OmegaConf
+
+from iscm_torchrl.config_check import CONFIG_DIR
+
 from _report import print_table
 
 WORKER = r"""
@@ -25,6 +29,7 @@ import json, resource, sys, time
 import torch
 sys.path.insert(0, {bench!r})
 keep, agent, updates, threads = {keep}, {agent!r}, {updates}, {threads}
+encoder, hidden, batch_size, radam = {encoder!r}, {hidden}, {batch_size}, {radam!r}
 if keep:
     from iscm_torchrl.allocator import keep_freed_memory
     assert keep_freed_memory(), "mallopt refused"
@@ -33,12 +38,12 @@ from iscm_torchrl.networks import make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ISCMLoss
 torch.set_num_threads(threads)
 torch.manual_seed(0)
-modules = make_agent_modules(A, "lite", hidden=1024)
+modules = make_agent_modules(A, encoder, hidden=hidden)
 if agent == "finetune":
-    update = CuriosityDDPG(modules, None, stage="finetune", precision="fp32", radam="fused")
+    update = CuriosityDDPG(modules, None, stage="finetune", precision="fp32", radam=radam)
 else:
-    update = CuriosityDDPG(modules, ISCMLoss(modules.feature_dim, A, hidden=1024), precision="fp32", radam="fused")
-batch = make_batch(128)
+    update = CuriosityDDPG(modules, ISCMLoss(modules.feature_dim, A, hidden=hidden), precision="fp32", radam=radam)
+batch = make_batch(batch_size)
 for _ in range(WARMUP):
     update(batch)
 before, t = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
@@ -51,9 +56,14 @@ print(json.dumps({{"s": seconds / updates, "sys": (after.ru_stime - before.ru_st
 
 
 def measure(keep: bool, agent: str, updates: int, threads: int) -> dict:
+    """One process's seconds, system seconds and minor page faults an update."""
+    cpu = OmegaConf.load(CONFIG_DIR / "preset" / "cpu.yaml")
     code = WORKER.format(bench=str(Path(__file__).resolve().parent), keep=keep, agent=agent, updates=updates,
-                         threads=threads)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+                         threads=threads, encoder=cpu.encoder, hidden=cpu.hidden, batch_size=cpu.batch_size,
+                         radam=cpu.radam)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"the measuring process failed:\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -75,7 +85,7 @@ def main() -> None:
             m = best[keep]
             rows.append([f"{label}, {'freed memory kept' if keep else 'glibc default'}", f"{1000 * m['s']:.0f}",
                          f"{1000 * m['sys']:.0f}", f"{m['faults']:,.0f}", f"{best[False]['s'] / m['s']:.2f}x"])
-    print_table(f"cpu preset networks, batch 128, fp32, {args.threads} thread(s), best of {args.repeats} x "
+    print_table(f"cpu preset networks and batch, fp32, {args.threads} thread(s), best of {args.repeats} x "
                 f"{args.updates} updates, one process a measurement",
                 ["update", "ms/update", "system ms/update", "minor faults/update", "vs default"], rows)
 

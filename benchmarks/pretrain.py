@@ -19,6 +19,7 @@ import time
 import torch
 from hydra import compose, initialize_config_module
 
+from iscm_torchrl.allocator import keep_freed_memory
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.train import run
 
@@ -40,6 +41,7 @@ def _env_step(sound: bool, steps: int = 300) -> float:
 
 
 def main() -> None:
+    keep_freed_memory()  # as the trainer's command does (iscm_torchrl/allocator.py)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=3000)
     parser.add_argument("--agent", default="iscm")

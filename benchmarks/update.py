@@ -31,6 +31,7 @@ import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 
+from iscm_torchrl.allocator import keep_freed_memory
 from iscm_torchrl.config_check import CONFIG_DIR
 from iscm_torchrl.networks import make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss
@@ -76,6 +77,7 @@ def _sync(batch) -> None:
 
 
 def main() -> None:
+    keep_freed_memory()  # as the trainer's command does (iscm_torchrl/allocator.py)
     cpu = OmegaConf.load(CONFIG_DIR / "preset" / "cpu.yaml")
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=cpu.batch_size)

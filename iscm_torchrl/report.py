@@ -284,7 +284,7 @@ def iqm_rows(rows: dict, keys: tuple[str, ...] = ("auc_eval", "auc_train", "fina
              digits: tuple[int, ...] = (2, 2, 2)) -> list[list[str]]:
     """Per variant (or agent) of ``rows``: its seeds and the IQM [95% stratified-bootstrap interval]
     of each statistic in ``keys`` (one value a seed), with ``digits`` decimals each."""
-    return [[v, str(len(m[keys[0]])), *(_interval(*iqm_interval(m[k]), d) for k, d in zip(keys, digits))]
+    return [[v, str(len(m[keys[0]])), *(_interval(*iqm_interval(m[k]), d) for k, d in zip(keys, digits, strict=True))]
             for v, m in rows.items()]
 
 
@@ -499,8 +499,9 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
     header = ["agent", "seeds", "episodes", "extrinsic return", "successes per 100 episodes", "impacts",
               "displacement (m)", "sound"]
     lines += markdown_table(header, rows, "no pre-training run has finished yet")
-    lines += ["", "The same statistics as interquartile means with their 95% stratified-bootstrap intervals:", ""]
-    lines += markdown_table(["agent", "seeds", "IQM impacts", "IQM displacement (m)", "IQM sound"],
+    lines += ["", "Impacts, displacement and sound as interquartile means with their 95% stratified-bootstrap "
+              "intervals:", ""]
+    lines += markdown_table(["agent", "seeds", *(f"IQM {h}" for h in header[5:])],
                             iqm_rows(explore, tuple(name for name, _ in EXPLORE), (2, 3, 3)),
                             "no pre-training run has finished yet")
     lines += ["", "## The paper's claims at this scale", "",

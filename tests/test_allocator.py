@@ -26,6 +26,18 @@ def _faults(mode: str) -> int:
 
 def test_freed_large_blocks_are_reused_without_page_faults():
     default, kept = _faults("default"), _faults("keep")
-    assert default > 20 * 5_000, default  # each 40 MB block mapped anew: ~9,800 pages a time
-    assert kept < 1_000, kept
+    # each 40 MB block mapped anew by default: ~9,800 small pages a time (~20 where the kernel's
+    # transparent huge pages are "always"); kept: the heap's pages again
+    assert default >= 20 * 10, default
+    assert kept * 50 < default, (kept, default)
 
+
+def test_the_train_command_keeps_freed_memory_before_it_runs(monkeypatch):
+    from iscm_torchrl import train
+
+    calls = []
+    monkeypatch.setattr(train, "keep_freed_memory", lambda: calls.append("keep") or True)
+    monkeypatch.setattr(train, "run", lambda cfg: calls.append("run") or {})
+    monkeypatch.setattr(sys, "argv", ["train", "agent=ddpg", "preset=smoke"])
+    train.main()
+    assert calls == ["keep", "run"]
