@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import sys
 
 __all__ = ["keep_freed_memory"]
 
@@ -31,9 +30,7 @@ def keep_freed_memory() -> bool:
     of free heap, for the rest of this process. Returns whether both settings were made (False where
     the C library has no ``mallopt`` or refuses one; a replacement allocator preloaded with
     ``LD_PRELOAD`` ignores them, and the result is True all the same)."""
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
+    try:  # elsewhere: no C library found by that name (OSError), or one without mallopt (AttributeError)
         mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
     except (OSError, AttributeError):
         return False

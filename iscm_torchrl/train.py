@@ -409,13 +409,12 @@ def check_snapshot(cfg: DictConfig, snapshot: Path, finished: bool = False) -> N
     (``finished``: the run lists the stage that writes it as done)."""
     if not snapshot.is_file():
         what = "a pre-training snapshot" if cfg.agent.curiosity != "none" else "a trained checkpoint"
+        hint = "; run the stage that makes it first"
         if finished:  # the stage ran, so its networks were lost, or never came with a rebuilt run
             why = (" (a run rebuilt from export_dir has pre-training's networks only; fine-tuned ones are not "
                    "exported)" if snapshot_stage(cfg) != "pretrain" else "")
-            raise ConfigError(f"stage={cfg.stage} needs {what}: {snapshot} does not exist, though the run lists "
-                              f"its stage as finished{why}: train it again in a new run_dir or pass snapshot=<file>")
-        raise ConfigError(f"stage={cfg.stage} needs {what}: {snapshot} does not exist; run the stage that makes it "
-                          "first or pass snapshot=<file>")
+            hint = f", though the run lists its stage as finished{why}: train it again in a new run_dir"
+        raise ConfigError(f"stage={cfg.stage} needs {what}: {snapshot} does not exist{hint} or pass snapshot=<file>")
     try:
         state = checkpoint.load(snapshot)
         made = state["config"]["preset"]
