@@ -238,6 +238,21 @@ def verdict(diff: float, half: float, expect: str) -> str:
                                                       "; the mean difference points the other way")
 
 
+VERDICT_KINDS = ("holds", "does not hold", "not shown", "consistent")
+
+
+def verdict_changed(now: str, before: str | None) -> str:
+    """Whether a claim's verdict changed between round 1 (``before``; ``None`` where round 1 did
+    not check it) and this round (``now``), by its kind (holds, does not hold, not shown,
+    consistent): ``"yes"``, ``"no"``, or why it cannot be said yet."""
+    if before is None:
+        return "not checked in round 1"
+    kind_now, kind_before = (next((k for k in VERDICT_KINDS if v.startswith(k)), None) for v in (now, before))
+    if kind_now is None:
+        return "not yet (no interval this round)"
+    return "no" if kind_now == kind_before else "yes"
+
+
 def _interval(point: float, low: float, high: float, digits: int = 2) -> str:
     if np.isnan(point):
         return "n/a"
@@ -507,12 +522,14 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
     lines += ["", "## The paper's claims at this scale", "",
               "Each claim, the difference it rests on (mean ± half-width of the 95% Welch interval), the "
               "probability of improvement P(first > second) over seeds with its 95% stratified-bootstrap "
-              "interval (0.5: no difference), this round's verdict (from the Welch interval) and round 1's "
-              "(before the fidelity fixes). *Not shown* means the seeds do not separate the two sides.", ""]
+              "interval (0.5: no difference), this round's verdict (from the Welch interval), round 1's "
+              "(before the fidelity fixes) and whether the verdict changed. *Not shown* means the seeds do not "
+              "separate the two sides.", ""]
     before = round1_verdicts()
-    rows = [[*c, before.get(c[0], "not checked")] for c in claims(variants, explore)]
-    lines += markdown_table(["claim", "numbers (Welch)", "P(improvement)", "verdict", "round 1 verdict"], rows,
-                            "no claim has both its sides finished yet", numeric_from=5)
+    rows = [[*c, before.get(c[0], "not checked"), verdict_changed(c[3], before.get(c[0]))]
+            for c in claims(variants, explore)]
+    lines += markdown_table(["claim", "numbers (Welch)", "P(improvement)", "verdict", "round 1 verdict", "changed"],
+                            rows, "no claim has both its sides finished yet", numeric_from=6)
     pre, fine = diagnostic_rows(study)
     lines += ["", "## Diagnostics", "",
               "Pre-training: the mean intrinsic reward of the batch's samples with and without sound, and the "

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from iscm_torchrl.report import auc, binned, claims, compare, make_report, mean_ci, verdict
+from iscm_torchrl.report import auc, binned, claims, compare, make_report, mean_ci, verdict, verdict_changed
 from iscm_torchrl.study import AGENT_STAGES
 
 REPO = Path(__file__).resolve().parents[1]
@@ -45,6 +45,15 @@ def test_welch_difference_and_verdicts():
     assert verdict(diff, half, "zero").startswith("does not hold")
     assert "no interval" in verdict(*compare([1.0], [0.0]), "positive")
     assert verdict(*compare([-1.0], [-1.0]), "positive").endswith("the difference is zero")
+    # Round 1 against round 2: by the verdict's kind, not its wording after it.
+    assert verdict_changed("holds (the interval is above 0)", "holds (the interval is above 0)") == "no"
+    assert verdict_changed("not shown (the interval contains 0); the mean difference points the other way",
+                           "not shown (the interval contains 0); the mean difference points the claimed way") == "no"
+    assert verdict_changed("does not hold (the interval is below 0: the opposite)",
+                           "not shown (the interval contains 0)") == "yes"
+    assert verdict_changed("not shown (the interval contains 0)", "holds (the interval is above 0)") == "yes"
+    assert verdict_changed(verdict(*compare([1.0], [0.0]), "positive"), "holds").startswith("not yet")
+    assert verdict_changed("holds", None) == "not checked in round 1"
     # A statistic a run did not log (NaN) is left out, not taken for a missing seed.
     diff, half = compare([1.0, 1.1, float("nan")], [0.0, 0.1])
     assert diff == pytest.approx(1.0) and not math.isnan(half)
