@@ -112,15 +112,23 @@ def build_policy(modules):
 
 
 def build_replay_buffer(cfg: DictConfig, ndim: int, storage_dir: Path, device: torch.device | str = "cpu"):
-    """The n-step replay buffer, memory-mapped under ``storage_dir`` (written once per transition)."""
+    """The n-step replay buffer, memory-mapped under ``storage_dir`` (written once per transition).
+
+    A stored transition is ``n_step`` steps (fewer where the episode ends first): the discounted
+    reward sum, the observation after its last step and that step's ``done``, ``terminated`` and
+    ``truncated``, so that a window which reaches a terminal state does not bootstrap from it.
+    """
     from torchrl.data import LazyMemmapStorage, TensorDictReplayBuffer
     from torchrl.envs import MultiStepTransform
 
     p = cfg.preset
     storage = LazyMemmapStorage(p.buffer_size, scratch_dir=storage_dir, ndim=ndim, device=device)
+    # done_keys=[]: the transform gathers the end flags from the window's last step with the
+    # observation; by default it keeps the first step's, and the target would bootstrap from the
+    # terminal observation whenever the terminal step is not the window's first.
     return TensorDictReplayBuffer(storage=storage,
                                   batch_size=p.batch_size,
-                                  transform=MultiStepTransform(n_steps=p.n_step, gamma=p.gamma))
+                                  transform=MultiStepTransform(n_steps=p.n_step, gamma=p.gamma, done_keys=[]))
 
 
 def build_loggers(cfg: DictConfig, run_dir: Path, stage: str) -> list:
