@@ -129,13 +129,12 @@ class Study:
         return out
 
     def seeds(self) -> int:
-        """The study's number of seeds: from the ``seed=`` sweep of the command that made its runs
-        (``provenance.json``), else one more than the largest seed found."""
-        for start in self.starts():
-            sweep = [a for a in start.get("argv", []) if a.startswith("seed=")]
-            if sweep:
-                return len(sweep[0][5:].split(","))
-        return 1 + max(seed for runs in self.runs.values() for seed in runs)
+        """The study's number of seeds: the widest ``seed=`` sweep among the commands that started
+        its runs (``provenance.json``; a run may also have been started alone, ``seed=0``), else one
+        more than the largest seed found."""
+        sweeps = [len(a[5:].split(",")) for start in self.starts() for a in start.get("argv", [])
+                  if a.startswith("seed=")]
+        return max(sweeps) if sweeps else 1 + max(seed for runs in self.runs.values() for seed in runs)
 
     def frames(self, stage: str) -> int:
         """The stage's frame count (from any finished run's summary)."""
@@ -582,6 +581,8 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
     for name, draw in jobs:
         if draw(figures_dir / name):
             figures.append(name)
+        else:  # nothing to draw yet: a figure left by an earlier build would no longer be the runs'
+            (figures_dir / name).unlink(missing_ok=True)
     results.parent.mkdir(parents=True, exist_ok=True)
     figures_rel = os.path.relpath(figures_dir.resolve(), results.parent.resolve())  # links from the markdown
     notes_path = Path(notes) if notes else None

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from iscm_torchrl.report import auc, binned, claims, compare, make_report, mean_ci, verdict, verdict_changed
+from iscm_torchrl.report import Study, auc, binned, claims, compare, make_report, mean_ci, verdict, verdict_changed
 from iscm_torchrl.study import AGENT_STAGES
 
 REPO = Path(__file__).resolve().parents[1]
@@ -118,6 +118,34 @@ def _rows(root):
 
     study = Study.load(root, "cpu")
     return variant_rows(study), exploration_rows(study)
+
+
+def test_the_number_of_seeds_is_the_widest_sweep_that_started_a_run(tmp_path):
+    """A run first started alone (``seed=0``) and then by the study's sweep: the study has 5 seeds,
+    whichever run is read first."""
+    root = tmp_path / "runs"
+    for agent in ("icm", "iscm"):
+        _fake_run(root, agent, 0, 0.0)
+    starts = [{"commit": "a", "machine": "m", "argv": ["train.py", "-m", "seed=0", "agent=icm"]},
+              {"commit": "b", "machine": "m", "argv": ["train.py", "-m", "seed=0,1,2,3,4", "agent=icm"]}]
+    (root / "cpu" / "icm" / "seed0" / "provenance.json").write_text(json.dumps(starts))
+    assert Study.load(root, "cpu").seeds() == 5
+    (root / "cpu" / "icm" / "seed0" / "provenance.json").write_text(json.dumps(starts[:1]))
+    assert Study.load(root, "cpu").seeds() == 1
+
+
+def test_a_figure_with_nothing_to_draw_is_not_left_from_an_earlier_build(tmp_path):
+    root, out = tmp_path / "runs", tmp_path / "docs"
+    for seed in range(2):
+        _fake_run(root, "icm", seed, 0.0)
+    make_report(root, "cpu", out / "figures", out / "results.md", bins=4, command="report")
+    assert (out / "figures" / "fig3_finetune.png").exists()
+    for seed in range(2):  # the fine-tunings taken out (to be run again), the pre-trainings kept
+        summary = root / "cpu" / "icm" / f"seed{seed}" / "summary.json"
+        summary.write_text(json.dumps({"pretrain": json.loads(summary.read_text())["pretrain"]}))
+    text = make_report(root, "cpu", out / "figures", out / "results.md", bins=4, command="report").read_text()
+    assert not (out / "figures" / "fig3_finetune.png").exists() and "fig3_finetune" not in text
+    assert (out / "figures" / "fig2_pretrain_extrinsic.png").exists() and "fig2_pretrain_extrinsic" in text
 
 
 def test_report_without_runs_is_a_one_line_error(tmp_path):
