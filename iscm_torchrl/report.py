@@ -310,9 +310,9 @@ def _mean_over(curve: np.ndarray, start: float = -np.inf, stop: float = np.inf) 
 
 def diagnostic_rows(study: Study) -> tuple[list[list[str]], list[list[str]]]:
     """The fidelity diagnostics: per curiosity agent, the mean intrinsic reward of pre-training's
-    samples with and without sound; per fine-tuning variant, the critic's mean Q at its first update
-    and 1,000 frames later, and the fraction of saturated actions over its first 1,000 frames of
-    updates and over the whole stage. Mean ± 95% CI over seeds."""
+    samples with and without sound; per fine-tuning variant, the critic's mean Q at its first update,
+    1,000 frames later and at its last log, and the fraction of saturated actions over its first
+    1,000 frames of updates and over the whole stage. Mean ± 95% CI over seeds."""
     pre = []
     for agent, label in AGENT_LABELS.items():
         runs = study.finished(agent, "pretrain").values()
@@ -329,9 +329,10 @@ def diagnostic_rows(study: Study) -> tuple[list[list[str]], list[list[str]]]:
         q = [json.loads((r / "summary.json").read_text())[stage].get("q_value", {}) for r in runs]
         start = [qq.get("start", float("nan")) for qq in q]
         later = [qq.get("after_1000", float("nan")) for qq in q]
+        end = [c[-1, 1] if len(c) else float("nan") for c in (read_scalar(r, stage, "train/q_value") for r in runs)]
         sat = [read_scalar(r, stage, "train/action_saturation") for r in runs]
         first = [_mean_over(c, stop=c[0, 0] + 1000) if len(c) else float("nan") for c in sat]
-        fine.append([variant, str(len(q)), _fmt(start, 3), _fmt(later, 3), _fmt(first, 3),
+        fine.append([variant, str(len(q)), _fmt(start, 3), _fmt(later, 3), _fmt(end, 3), _fmt(first, 3),
                      _fmt([_mean_over(c) for c in sat], 3)])
     return pre, fine
 
@@ -533,11 +534,12 @@ def results_markdown(study: Study, figures: list[str], figures_rel: str, command
     lines += ["", "## Diagnostics", "",
               "Pre-training: the mean intrinsic reward of the batch's samples with and without sound, and the "
               "fraction of the actor's action components within 0.05 of a bound. Fine-tuning: the critic's mean "
-              "Q on the first update's batch and 1,000 frames later (extrinsic returns lie in [-1, 1]), and the "
+              "Q on the first update's batch, 1,000 frames later and at the stage's end (a Q lies in [-2, 0.98]: -0.02 a "
+              "step, +1 at success; above that the targets bootstrap from where they should not), and the "
               "saturated fraction over the first 1,000 frames of updates and over the stage. Mean ± 95% CI.", ""]
     lines += markdown_table(["agent", "seeds", "reward with sound", "reward without", "saturated actions"], pre,
                             "no pre-training run has finished yet")
-    lines += [""] + markdown_table(["variant", "seeds", "Q at start", "Q after 1,000 frames",
+    lines += [""] + markdown_table(["variant", "seeds", "Q at start", "Q after 1,000 frames", "Q at the end",
                                     "saturated (first 1,000)", "saturated (stage)"], fine,
                                    "no fine-tuning run has finished yet")
     if notes:

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from iscm_torchrl.report import Study, auc, binned, claims, compare, make_report, mean_ci, verdict, verdict_changed
+from iscm_torchrl.report import (Study, auc, binned, claims, compare, diagnostic_rows, make_report, mean_ci, verdict,
+                                 verdict_changed)
 from iscm_torchrl.study import AGENT_STAGES
 
 REPO = Path(__file__).resolve().parents[1]
@@ -146,6 +147,28 @@ def test_a_figure_with_nothing_to_draw_is_not_left_from_an_earlier_build(tmp_pat
     text = make_report(root, "cpu", out / "figures", out / "results.md", bins=4, command="report").read_text()
     assert not (out / "figures" / "fig3_finetune.png").exists() and "fig3_finetune" not in text
     assert (out / "figures" / "fig2_pretrain_extrinsic.png").exists() and "fig2_pretrain_extrinsic" in text
+
+
+def test_the_fine_tuning_diagnostics_read_each_runs_q_and_saturation(tmp_path):
+    """Q at the start and 1,000 frames later from the summary, at the end from the last logged Q;
+    saturation over the first 1,000 frames of updates and over the stage."""
+    root = tmp_path / "runs"
+    for seed in range(2):
+        _fake_run(root, "ddpg", seed, -1.0)
+        run = root / "cpu" / "ddpg" / f"seed{seed}"
+        summary = json.loads((run / "summary.json").read_text())
+        summary["finetune_scratch"]["q_value"] = {"start": -0.1 * seed, "start_frames": 100, "after_1000": -0.5}
+        (run / "summary.json").write_text(json.dumps(summary))
+        scalars = run / "logs" / "finetune_scratch" / "scalars" / "train"
+        (scalars / "q_value.csv").write_text("".join(f"{f},{f / 1000 + seed}\n" for f in range(100, 2001, 100)))
+        (scalars / "action_saturation.csv").write_text(  # 1.0 to frame 1,000, then 0.0 (10 logs of 20)
+            "".join(f"{f},{1.0 if f <= 1000 else 0.0}\n" for f in range(100, 2001, 100)))
+    _, fine = diagnostic_rows(Study.load(root, "cpu"))
+    row = next(r for r in fine if r[0] == "DDPG")
+    assert row[1] == "2" and row[2].startswith("-0.050 ±") and row[3] == "-0.500 ± 0.000"
+    assert row[4].startswith("2.500 ±")  # the last Q logged: 2.0 and 3.0
+    # logs at 100, ..., 1,000 (1.0) and 1,100 (0.0) lie in the first 1,000 frames from 100: 10 of 11
+    assert row[5] == f"{10 / 11:.3f} ± 0.000" and row[6] == "0.500 ± 0.000"
 
 
 def test_report_without_runs_is_a_one_line_error(tmp_path):
