@@ -233,8 +233,8 @@ def verdict(diff: float, half: float, expect: str) -> str:
         return "holds (the interval is above 0)"
     if hi < 0:
         return "does not hold (the interval is below 0: the opposite)"
-    return "not shown (the interval contains 0)" + ("; the mean difference points the claimed way" if diff > 0 else
-                                                      "; the mean difference points the other way")
+    points = "the claimed way" if diff > 0 else "nowhere: it is zero" if diff == 0 else "the other way"
+    return f"not shown (the interval contains 0); the mean difference points {points}"
 
 
 VERDICT_KINDS = ("holds", "does not hold", "not shown", "consistent")

@@ -46,6 +46,8 @@ def test_welch_difference_and_verdicts():
     assert verdict(diff, half, "zero").startswith("does not hold")
     assert "no interval" in verdict(*compare([1.0], [0.0]), "positive")
     assert verdict(*compare([-1.0], [-1.0]), "positive").endswith("the difference is zero")
+    assert verdict(*compare([-1.0, -1.0], [-1.0, -1.0]), "positive").endswith("points nowhere: it is zero")
+    assert verdict(-0.1, 0.5, "positive").endswith("points the other way")
     # Round 1 against round 2: by the verdict's kind, not its wording after it.
     assert verdict_changed("holds (the interval is above 0)", "holds (the interval is above 0)") == "no"
     assert verdict_changed("not shown (the interval contains 0); the mean difference points the other way",
