@@ -2,12 +2,13 @@
 Reinforcement Learning at the Edge of the Statistical Precipice", NeurIPS 2021).
 
 One task here, so rliable's stratified bootstrap is the bootstrap over seeds. Every function takes
-one score a seed and draws its resamples from a fixed seed, so a report is the same each time it
-is made.
+one score a seed and draws its resamples from a fixed seed, so a report is the same each time and
+on every machine it is made.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import warnings
 
@@ -17,6 +18,22 @@ __all__ = ["iqm_interval", "probability_of_improvement", "bootstrap_mean_band", 
 
 REPS = 2_000  # bootstrap resamples (rliable's default is 50,000: 40 s a probability here, via arch's Python loop)
 SEED = 0
+
+
+@contextlib.contextmanager
+def _seeded_numpy_global_rng():
+    """NumPy's global RNG seeded with ``SEED`` inside the block, the caller's state given back after.
+
+    rliable's stratified bootstraps draw their resample indices with ``np.random.choice`` (their
+    ``update_indices``), the global RNG, not the ``random_state`` they take: unseeded, a
+    report's intervals were a fresh draw each time (an interval at 3 seeds moved in its second
+    decimal between two builds of the same runs)."""
+    state = np.random.get_state()
+    np.random.seed(SEED)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
 
 
 def _clean(values) -> np.ndarray:
@@ -40,11 +57,9 @@ def _iqm_interval(values: tuple[float, ...], reps: int) -> tuple[float, float, f
         return (float("nan"),) * 3
     if len(v) == 1:
         return float(v[0]), float("nan"), float("nan")
-    with warnings.catch_warnings():  # arch's notice that random_state will become generator=
-        warnings.simplefilter("ignore", FutureWarning)
+    with _seeded_numpy_global_rng():
         point, interval = rly.get_interval_estimates({"x": v[:, None]},
-                                                     lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps,
-                                                     random_state=np.random.RandomState(SEED))
+                                                     lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps)
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
@@ -64,11 +79,9 @@ def _probability_of_improvement(a: tuple[float, ...], b: tuple[float, ...], reps
         return (float("nan"),) * 3
     if len(x) < 2 or len(y) < 2:
         return float(metrics.probability_of_improvement(x[:, None], y[:, None])), float("nan"), float("nan")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
+    with _seeded_numpy_global_rng():
         point, interval = rly.get_interval_estimates({"p": [x[:, None], y[:, None]]},
-                                                     metrics.probability_of_improvement, reps=reps,
-                                                     random_state=np.random.RandomState(SEED))
+                                                     metrics.probability_of_improvement, reps=reps)
     low, high = np.asarray(interval["p"], dtype=np.float64).reshape(2)
     return float(np.asarray(point["p"]).reshape(())), float(low), float(high)
 

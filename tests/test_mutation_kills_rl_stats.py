@@ -109,3 +109,36 @@ def test_probability_of_improvement_with_one_seed_has_no_interval_and_ignores_na
     assert point == pytest.approx((1 + 0.5 + 0) / 3)
     assert np.isnan(low) and np.isnan(high)
     assert all(np.isnan(x) for x in probability_of_improvement([np.nan], [1.0, 2.0]))
+
+
+@pytest.mark.parametrize("statistic", ["iqm", "probability_of_improvement"])
+def test_bootstrap_intervals_do_not_hang_on_the_global_rng_and_give_it_back(statistic):
+    """rliable draws its stratified resamples from NumPy's global RNG: the intervals are the same
+    whatever state that RNG is in before (a report is the same on every build), and the caller's
+    RNG stream goes on after the call as if the call had not been made."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    from iscm_torchrl import rl_stats
+
+    a, b = [0.1, 0.35, 0.4, 0.8, 0.95, 1.3], [0.2, 0.5, 0.6, 0.9, 1.0, 1.1]
+    if statistic == "iqm":
+        data, func = {"x": np.array(a)[:, None]}, lambda s: np.array([metrics.aggregate_iqm(s)])
+        ours, cached = lambda: iqm_interval(a, reps=100), rl_stats._iqm_interval
+    else:
+        data, func = {"p": [np.array(a)[:, None], np.array(b)[:, None]]}, metrics.probability_of_improvement
+        ours, cached = lambda: probability_of_improvement(a, b, reps=100), rl_stats._probability_of_improvement
+    raw = []
+    for seed in (1, 2):  # the precondition: rliable alone gives a different interval for another global state
+        np.random.seed(seed)
+        raw.append(np.asarray(rly.get_interval_estimates(data, func, reps=100)[1][next(iter(data))]).ravel())
+    assert not np.allclose(raw[0], raw[1])
+    results = []
+    for seed in (1, 2):
+        cached.cache_clear()
+        np.random.seed(seed)
+        results.append(ours())
+        after = np.random.random(3)
+        np.random.seed(seed)
+        assert np.array_equal(after, np.random.random(3))
+    assert results[0] == results[1]
