@@ -44,6 +44,8 @@ class Material:
     wave_speed: float  # m/s, sqrt(Young's modulus / density)
     mode_ratios: tuple[float, ...] = (1.0, 2.756, 5.404, 8.933)  # f_k / f_1
     mode_gains: tuple[float, ...] = (1.0, 0.5, 0.3, 0.15)  # relative amplitude of each mode
+    # kg, a cube's mass in the reference env (ManipulateSound sets it whatever the size); None: not a cube
+    reference_mass: float | None = None
 
     def mode_frequencies(self, size: float) -> tuple[float, ...]:
         """Mode frequencies (Hz) of a body of this material and size ``size`` (m)."""
@@ -55,11 +57,12 @@ AUDIBLE_SCALE = 1.0 / 32.0
 
 # Cube materials: densities are real (wood ~700, porcelain ~2,400, steel ~7,850); friction and
 # restitution follow the paper's environment (static 0.45 / dynamic 0.4; bounciness wood 0.48,
-# ceramic 0.5, metal 0.6). "table" is hard wood (oak); "robot" is the arm's aluminium shell.
+# ceramic 0.5, metal 0.6), and so do the reference masses (wood 0.1, ceramic 1, metal 2 kg: the
+# tasks' cube_masses="reference"). "table" is hard wood (oak); "robot" is the arm's aluminium shell.
 MATERIALS: tuple[Material, ...] = (
-    Material("wood", 700.0, 0.45, 0.4, 0.48, (0.45, 0.27, 0.12, 1.0), 0.1, 3960.0),
-    Material("metal", 7850.0, 0.45, 0.4, 0.6, (0.60, 0.05, 0.05, 1.0), 0.006, 5050.0),
-    Material("ceramic", 2400.0, 0.45, 0.4, 0.5, (0.10, 0.25, 0.85, 1.0), 0.04, 5400.0),
+    Material("wood", 700.0, 0.45, 0.4, 0.48, (0.45, 0.27, 0.12, 1.0), 0.1, 3960.0, reference_mass=0.1),
+    Material("metal", 7850.0, 0.45, 0.4, 0.6, (0.60, 0.05, 0.05, 1.0), 0.006, 5050.0, reference_mass=2.0),
+    Material("ceramic", 2400.0, 0.45, 0.4, 0.5, (0.10, 0.25, 0.85, 1.0), 0.04, 5400.0, reference_mass=1.0),
     Material("table", 750.0, 0.45, 0.4, 0.5, (0.80, 0.78, 0.72, 1.0), 0.1, 4200.0),
     Material("robot", 2700.0, 0.6, 0.5, 0.3, (0.85, 0.85, 0.87, 1.0), 0.014, 5100.0),
 )

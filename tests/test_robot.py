@@ -1,12 +1,14 @@
 """The OpenManipulator-Pro: URDF, inertias, control modes, IK over the workspace."""
 
+import itertools
+
 import numpy as np
 import pytest
-import sapien
 import torch
 
+from iscm_torchrl.tasks.push_out import ROBOT_BASE_X
 from iscm_torchrl.tasks.robots.open_manipulator_p import urdf as om_urdf
-from iscm_torchrl.tasks.robots.open_manipulator_p.open_manipulator_p import TOOL_QUAT, OpenManipulatorP
+from iscm_torchrl.tasks.robots.open_manipulator_p.open_manipulator_p import OpenManipulatorP
 
 from .conftest import ALL_TASKS, PARK, make
 
@@ -66,17 +68,83 @@ def test_pd_ee_pos_reaches_its_target(three_state, action):
     assert torch.linalg.norm(tcp - _base_target(env, a)) < 0.01
 
 
-def test_ik_solves_the_whole_workspace_box(three_state):
-    kin = three_state.agent.controller.controllers["arm"].kinematics
-    low, high = OpenManipulatorP.ee_workspace
-    q0 = OpenManipulatorP.keyframes["rest"].qpos
-    for x in np.linspace(low[0], high[0], 5):
-        for y in np.linspace(low[1], high[1], 5):
-            for z in np.linspace(low[2], high[2], 3):
-                _, ok, _ = kin.pmodel.compute_inverse_kinematics(
-                    kin.end_link_idx, sapien.Pose([x, y, z], TOOL_QUAT), initial_qpos=q0,
-                    active_qmask=kin.qmask, max_iterations=200)
-                assert ok, (x, y, z)
+def test_workspace_box_is_the_references_square_centred_on_the_circle():
+    low, high = (np.array(v) for v in OpenManipulatorP.ee_workspace)
+    centre = (low + high) / 2
+    assert centre[:2] == pytest.approx([-ROBOT_BASE_X, 0.0])  # the circle's centre, base frame
+    assert (high - low)[:2] == pytest.approx([0.7, 0.7])  # ManipulateSound's ACTION_RANGE_VEC
+    assert 0.0 < low[2] < 0.045 < high[2]  # the tool meets a 4.5 cm cube at its floor
+
+
+def test_position_ik_is_stateless_and_solves_the_whole_box(three_state):
+    ik = three_state.agent.controller.controllers["arm"].ik
+    low, high = (torch.tensor(v, dtype=torch.float64) for v in OpenManipulatorP.ee_workspace)
+    g = torch.Generator().manual_seed(0)
+    p = low + torch.rand(500, 3, generator=g, dtype=torch.float64) * (high - low)
+    # Solved directly (from the rest pose, whatever came before): every point within 0.1 mm.
+    assert torch.linalg.norm(ik.tool_position(ik.solve(p)) - p, dim=-1).max() < 1e-4
+    # Tabulated and interpolated, as the controller uses it: within 3 mm; the same answer twice.
+    q = ik(p.float())
+    assert torch.linalg.norm(ik.tool_position(q) - p, dim=-1).max() < 3e-3
+    assert torch.equal(ik(p.float().flip(0)).flip(0), q)
+
+
+def _tcp_in_base(env) -> torch.Tensor:
+    return env.agent.tcp.pose.p[0] - env.agent.robot.pose.p[0]
+
+
+def _reach(env, action: torch.Tensor, steps: int = 20) -> tuple[int, float, float, float]:
+    """Hold ``action`` until the tool centre is within 2 cm of its target; (steps, error m, top tool
+    speed m/s, top joint speed over each joint's limit)."""
+    target = _base_target(env, action)
+    limits = torch.tensor([env.agent.joint_velocity[n] for n in env.agent.arm_joint_names])
+    dt = 1.0 / env.control_freq
+    tool_speed = joint_ratio = 0.0
+    for k in range(1, steps + 1):
+        before = _tcp_in_base(env)
+        env.step(action)
+        tool_speed = max(tool_speed, float(torch.linalg.norm(_tcp_in_base(env) - before)) / dt)
+        joint_ratio = max(joint_ratio, float((env.agent.robot.get_qvel()[0, :6].abs() / limits).max()))
+        err = float(torch.linalg.norm(_tcp_in_base(env) - target))
+        if err < 0.02:
+            break
+    return k, err, tool_speed, joint_ratio
+
+
+# The tool's top speed: the actuators' 3.4-3.5 rad/s at the arm's 0.8 m reach.
+TOOL_SPEED_LIMIT = 3.0  # m/s
+# PhysX holds a joint to its speed limit but for the push of a contact: a fingertip that touches the
+# table on a low move throws a joint up to 12% past it (measured; never more than 15%).
+JOINT_SPEED_SLACK = 1.15
+
+
+def test_every_corner_reaches_every_other_corner_in_one_second(three_state):
+    env = three_state
+    env.reset(seed=0)
+    corners = [torch.tensor([*c, -1.0]) for c in itertools.product([-1.0, 1.0], repeat=3)]
+    for a, b in itertools.permutations(corners, 2):
+        assert _reach(env, a)[1] < 0.02, a
+        steps, err, tool_speed, joint_ratio = _reach(env, b)
+        assert err < 0.02, (a, b, err)
+        assert tool_speed < TOOL_SPEED_LIMIT and joint_ratio < JOINT_SPEED_SLACK, (a, b, tool_speed, joint_ratio)
+
+
+def test_200_random_targets_reached_from_wherever_the_last_one_left_the_arm(three_state):
+    env = three_state
+    env.reset(seed=0)
+    g = torch.Generator().manual_seed(1)
+    for _ in range(201):  # each target is the next one's start
+        a = torch.cat([torch.rand(3, generator=g) * 2 - 1, torch.tensor([-1.0])])
+        steps, err, tool_speed, joint_ratio = _reach(env, a)
+        assert err < 0.02, (a, err)
+        assert tool_speed < TOOL_SPEED_LIMIT and joint_ratio < JOINT_SPEED_SLACK, (a, tool_speed, joint_ratio)
+
+
+def test_joint_speed_limits_are_the_actuators_no_load_speeds():
+    rpm = {j.name: j.velocity * 60 / (2 * np.pi) for j in om_urdf.JOINTS if j.type == "revolute"}
+    assert rpm == pytest.approx({"joint1": 33.1, "joint2": 33.1, "joint3": 33.3, "joint4": 33.3,
+                                 "joint5": 32.7, "joint6": 32.7})
+    assert OpenManipulatorP.joint_velocity["joint1"] == pytest.approx(33.1 * 2 * np.pi / 60)
 
 
 def test_rest_keyframe_and_mimic_gripper(three_state):

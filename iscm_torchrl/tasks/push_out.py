@@ -2,9 +2,11 @@
 
 **Task description.** A table top at z = 0 carries a red ring of radius 0.2 m (visual only,
 no collision) centred at the world origin, 0.35 m in front of the robot base. Cubes of edge
-:data:`CUBE_SIZE` made of wood, metal or ceramic (real densities, friction and restitution from
-:mod:`iscm_torchrl.materials`) start inside it. One 84x84 RGB camera 0.8 m above the table looks
-down at the circle; a microphone sits beside it (:attr:`PushOutEnv.mic_position`).
+:data:`CUBE_SIZE` made of wood, metal or ceramic (friction and restitution from
+:mod:`iscm_torchrl.materials`; masses from real densities, or the reference env's 0.1, 2 and 1 kg with
+``cube_masses="reference"``) start inside it. One 84x84 RGB camera stands where the reference env's
+does, beyond the circle 0.79 m above the table, looking back at the circle's centre 66 degrees down;
+a microphone sits beside it (:attr:`PushOutEnv.mic_position`).
 
 **Randomisations.** One cube: uniform in the disc of radius 0.1 m around the centre. Three cubes:
 at (+0.1, +0.1), (-0.1, +0.1) and (0, -0.1) m, each with a uniform jitter of +-1 cm. Yaw uniform in
@@ -47,11 +49,15 @@ from .robots.open_manipulator_p import OpenManipulatorP
 CUBE_SIZE = 0.045  # m, edge length of every cube
 CIRCLE_RADIUS = 0.2  # m
 ROBOT_BASE_X = -0.35  # m, robot base in front of (behind) the circle centre at the origin
-CAMERA_HEIGHT = 0.8  # m above the table top
+# The camera stands where the reference env's does (ManipulateSound, manipulation.py): beyond the
+# circle, 0.70 m in front of the robot base and 0.79 m above the table, looking back at the circle's
+# centre, 66 degrees below the horizontal.
+CAMERA_EYE = (0.35, 0.0, 0.79)  # m, world frame
 TABLE_HALF_SIZE = (0.55, 0.6)  # m, table top from x = -0.6 to 0.5 and y = -0.6 to 0.6
 TABLE_CENTRE_X = -0.05
 TABLE_HEIGHT = 0.75  # m, the floor is this far below the table top
 MAX_EPISODE_STEPS = 50
+CUBE_MASSES = ("real", "reference")
 # Restitution acts only above this approach speed (PhysX's default, 2 m/s, would silence every
 # tabletop impact: a 2 cm drop lands at 0.63 m/s).
 BOUNCE_THRESHOLD = 0.2  # m/s
@@ -81,12 +87,18 @@ class PushOutEnv(BaseEnv):
     three_cube_xy = ((0.1, 0.1), (-0.1, 0.1), (0.0, -0.1))
     jitter = 0.01  # m
     single_cube_radius = 0.1  # m
-    mic_position = (0.0, 0.05, CAMERA_HEIGHT)  # m, beside the camera
+    mic_position = (CAMERA_EYE[0], 0.05, CAMERA_EYE[2])  # m, beside the camera
 
     def __init__(self, *args, robot_uids: str = "open_manipulator_p", obs_mode: str = "rgb",
-                 reward_mode: str = "sparse", **kwargs):
+                 reward_mode: str = "sparse", cube_masses: str = "real", **kwargs):
+        """``cube_masses``: ``"real"`` (each material's density times the cube's volume: wood 64 g,
+        ceramic 219 g, metal 715 g) or ``"reference"`` (the reference env's masses, set whatever the
+        size: :attr:`iscm_torchrl.materials.Material.reference_mass`)."""
         if not self.cube_material_names:
             raise TypeError(f"{type(self).__name__} sets no cube_material_names; use a registered PushOut task")
+        if cube_masses not in CUBE_MASSES:
+            raise ValueError(f"cube_masses={cube_masses!r}; allowed: {', '.join(CUBE_MASSES)}")
+        self.cube_masses = cube_masses
         self.cube_materials: list[str] = list(self.cube_material_names)
         self.cubes: list[Actor] = []
         self._cube_start_xy: torch.Tensor | None = None  # [N, C, 2], m, set at each episode's start
@@ -98,8 +110,8 @@ class PushOutEnv(BaseEnv):
 
     @property
     def _default_sensor_configs(self):
-        # Straight down at the circle; image "up" is +x, away from the robot base.
-        pose = sapien_utils.look_at(eye=[0.0, 0.0, CAMERA_HEIGHT], target=[0.0, 0.0, 0.0], up=[1.0, 0.0, 0.0])
+        # From beyond the circle back at its centre: the robot base is at the top of the image.
+        pose = sapien_utils.look_at(eye=list(CAMERA_EYE), target=[0.0, 0.0, 0.0])
         return [CameraConfig("base_camera", pose=pose, width=84, height=84, fov=0.9, near=0.01, far=3.0)]
 
     @property
@@ -132,8 +144,9 @@ class PushOutEnv(BaseEnv):
         for i, name in enumerate(self.cube_materials):
             m = get_material(name)
             phys = sapien.physx.PhysxMaterial(m.static_friction, m.dynamic_friction, m.restitution)
+            density = m.density if self.cube_masses == "real" else m.reference_mass / CUBE_SIZE**3
             self.cubes.append(self._build_box(f"cube_{i}_{name}", (CUBE_SIZE / 2,) * 3, m.color, phys, "dynamic",
-                                              (0.0, 0.3 * i, CUBE_SIZE / 2), density=m.density))
+                                              (0.0, 0.3 * i, CUBE_SIZE / 2), density=density))
         self.impulses = ContactImpulseRecorder(
             self.scene, self.cubes, surfaces=[self.table, self.floor], robot_links=self.agent.robot.links,
             substeps=self._sim_steps_per_control, materials=self.cube_materials, mic_position=self.mic_position)

@@ -13,8 +13,9 @@ import torch
 
 from .push_out import PushOutEnv
 
-# Steps spent moving to each waypoint: above, down, push, up.
-_PHASES = ((0.08, 4), (0.015, 3), (0.015, 5), (0.08, 2))
+# Tool height (m) and steps spent moving to each waypoint: above, down, push, up (at the actuators'
+# speeds: 16 steps a cube, so that three fit in an episode's 50).
+_PHASES = ((0.08, 6), (0.03, 3), (0.03, 5), (0.08, 2))
 _BEHIND = 0.06  # m, from the cube centre to the tool before the push
 _PUSH_Y = 0.30  # m, |y| the tool pushes to (clipped to the workspace)
 

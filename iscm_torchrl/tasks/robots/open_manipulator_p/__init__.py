@@ -1,5 +1,5 @@
 """OpenManipulator-Pro: URDF generator and the ManiSkill agent ``open_manipulator_p``."""
 
-from .open_manipulator_p import OpenManipulatorP, PDEEAbsPosController, PDEEAbsPosControllerConfig
+from .open_manipulator_p import OpenManipulatorP, PDEEPosIKController, PDEEPosIKControllerConfig
 
 __all__ = ["OpenManipulatorP", "PDEEAbsPosController", "PDEEAbsPosControllerConfig"]

@@ -3,11 +3,12 @@
 Control modes (actions in [-1, 1], the gripper last: -1 closed, +1 open):
 
 - ``pd_ee_pos`` (default, as in the paper): absolute tool-centre-point targets ``[x, y, z]`` in
-  :attr:`OpenManipulatorP.ee_workspace` (metres, robot base frame) with the tool tilted 60 degrees down,
-  solved by inverse kinematics (pinocchio on ``physx_cpu``, batched Jacobian steps on
-  ``physx_cuda``); 4-D.
+  :attr:`OpenManipulatorP.ee_workspace` (metres, robot base frame), solved for position only from the
+  same start every step (:mod:`.position_ik`, as the paper's env): one action, one place; 4-D.
 - ``pd_ee_delta_pos``: tool-centre-point displacements of at most 0.05 m per step; 4-D.
 - ``pd_joint_delta_pos``: joint angle changes of at most 0.1 rad per step; 7-D.
+
+Every joint turns at most at its actuator's no-load speed (3.4-3.5 rad/s, :mod:`.urdf`).
 """
 
 from __future__ import annotations
@@ -19,69 +20,95 @@ import sapien
 import torch
 
 from mani_skill.agents.base_agent import BaseAgent, Keyframe
+from gymnasium import spaces
 from mani_skill.agents.controllers import (
-    PDEEPosController,
     PDEEPosControllerConfig,
+    PDJointPosController,
     PDJointPosControllerConfig,
     PDJointPosMimicControllerConfig,
 )
 from mani_skill.agents.registration import register_agent
-from mani_skill.utils.structs import Pose
 
 from iscm_torchrl.materials import get_material
 
-from .urdf import URDF_PATH
+from .position_ik import position_ik
+from .urdf import JOINTS, URDF_PATH
 
-# The tool axis (the gripper's x) points forward and 60 degrees down, fingers opening along y: a
-# rotation of TOOL_PITCH about y, as a wxyz quaternion. A tool pointing straight down (pi/2) cannot
-# reach the far half of the circle with this arm; 60 degrees reaches the whole workspace box.
-TOOL_PITCH = np.pi / 3
-TOOL_QUAT = (float(np.cos(TOOL_PITCH / 2)), 0.0, float(np.sin(TOOL_PITCH / 2)), 0.0)
+class PDEEPosIKController(PDJointPosController):
+    """Absolute tool-centre position control through stateless position-only IK, as the paper's env.
 
+    An action [N, 3] in [-1, 1] maps linearly onto :attr:`PDEEPosIKControllerConfig.pos_lower` ..
+    ``pos_upper`` (m, base frame); :mod:`.position_ik` turns a target into joint angles that do not depend
+    on where the arm is (the tool's orientation left free). The commanded tool centre runs to the target
+    along a straight line, as fast as the slowest joint allows at its actuator's speed
+    (:attr:`PDEEPosIKControllerConfig.joint_velocity`); at every physics substep its IK solution is the
+    drives' position target and the solution's rate their velocity target, so that the joints track
+    the path instead of lagging it (and PhysX holds each joint to that speed:
+    :meth:`OpenManipulatorP._after_loading_articulation`). The line stays inside the box, so the tool
+    does not sweep through the table between two low targets, as straight joint-space moves do.
 
-class PDEEAbsPosController(PDEEPosController):
-    """Absolute end-effector position control with a fixed tool orientation.
-
-    ManiSkill's absolute ``PDEEPosController`` asks IK for the identity orientation as well; a
-    6-DoF arm then points its tool sideways. This one asks for :data:`TOOL_QUAT` at every target.
+    State (:meth:`get_state`): the target and the commanded point, [N, 3] m each.
     """
 
-    config: "PDEEAbsPosControllerConfig"
+    config: "PDEEPosIKControllerConfig"
+    _goal_qpos = None  # [N, J], rad: the IK solution of the action's target
+    _command_qpos = None  # [N, J], rad: the point on the way there that the drives follow now
 
-    def compute_target_pose(self, prev_ee_pose_at_base: Pose, action: torch.Tensor) -> Pose:
-        if getattr(self, "_target_quat", None) is None:
-            self._target_quat = torch.tensor(self.config.target_quat, dtype=action.dtype, device=action.device)
-        return Pose.create_from_pq(p=action, q=self._target_quat.expand(action.shape[0], 4))
+    def _initialize_action_space(self):
+        self.single_action_space = spaces.Box(np.array(self.config.pos_lower, dtype=np.float32),
+                                              np.array(self.config.pos_upper, dtype=np.float32), dtype=np.float32)
+
+    def _initialize_joints(self):
+        super()._initialize_joints()
+        limits = self.articulation.get_qlimits()[0, self.active_joint_indices].cpu().numpy()
+        self.ik = position_ik(self.config.urdf_path, self.config.ee_link, tuple(self.config.q_start),
+                              tuple(limits[:, 0]), tuple(limits[:, 1]),
+                              tuple(self.config.pos_lower), tuple(self.config.pos_upper))
+        dt = 1.0 / (self._sim_steps * self._control_freq)  # s, one physics substep
+        self._dt = dt
+        self._max_dq = torch.tensor(self.config.joint_velocity, device=self.device) * dt  # [J], rad a substep
+
+    def reset(self):
+        super().reset()
+        if self._goal_qpos is None:
+            self._goal_qpos, self._command_qpos = self.qpos.clone(), self.qpos.clone()
+        else:
+            mask = self.scene._reset_mask
+            self._goal_qpos[mask], self._command_qpos[mask] = self.qpos[mask], self.qpos[mask]
 
     def set_action(self, action: torch.Tensor) -> None:
-        """Solve IK for the absolute target ``action`` [N, 3] (normalised) and set joint drive targets.
+        """Send the tool centre to the target ``action`` [N, 3] (normalised)."""
+        self._target_pos = self._preprocess_action(action).clone()
+        self._goal_qpos = self.ik(self._target_pos)
 
-        Same as ManiSkill's ``PDEEPosController.set_action`` for absolute targets, except that the
-        current end-effector pose (a chain of batched quaternion products) is computed only where
-        the solver uses it: the GPU's Jacobian step, not pinocchio's CPU solver.
-        """
-        action = self._preprocess_action(action)
-        self._step = 0
-        self._start_qpos = self.qpos
-        self._target_pose = self.compute_target_pose(None, action)
-        target_qpos = self.kinematics.compute_ik(
-            pose=self._target_pose,
-            q0=self.articulation.get_qpos(),
-            current_pose=self.ee_pose_at_base if self.kinematics.use_gpu_ik else None,
-            solver_config=self.config.delta_solver_config,
-        )
-        # No IK solution (CPU solver): hold the current joint positions.
-        self._target_qpos = self._start_qpos if target_qpos is None else target_qpos
-        self.set_drive_targets(self._target_qpos)
+    def before_simulation_step(self):
+        q0 = self._command_qpos
+        dq = self._goal_qpos - q0
+        scale = (self._max_dq / dq.abs().clamp_min(1e-9)).amin(-1, keepdim=True).clamp(max=1.0)
+        self._command_qpos = q0 + dq * scale
+        self.set_drive_targets(self._command_qpos)
+        self.articulation.set_joint_drive_velocity_targets(dq * scale / self._dt, self.joints,
+                                                           self.active_joint_indices)
+
+    def get_state(self) -> dict:
+        return {"goal_qpos": self._goal_qpos, "command_qpos": self._command_qpos}
+
+    def set_state(self, state: dict):
+        self._goal_qpos, self._command_qpos = state["goal_qpos"].clone(), state["command_qpos"].clone()
 
 
 @dataclass
-class PDEEAbsPosControllerConfig(PDEEPosControllerConfig):
-    target_quat: tuple[float, float, float, float] = TOOL_QUAT
-    use_delta: bool = False
-    # The target pose must be kept between steps so that GPU IK steps towards it.
-    use_target: bool = True
-    controller_cls = PDEEAbsPosController
+class PDEEPosIKControllerConfig(PDJointPosControllerConfig):
+    """``pos_lower``, ``pos_upper``: the tool-centre box (m, base frame); ``q_start``: the joint angles
+    (rad) every IK solve starts from; ``urdf_path`` and ``ee_link``: the chain; ``joint_velocity``: rad/s."""
+
+    pos_lower: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    pos_upper: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    q_start: tuple[float, ...] = ()
+    urdf_path: str = ""
+    ee_link: str = ""
+    joint_velocity: tuple[float, ...] = ()  # rad/s, each joint's top speed
+    controller_cls = PDEEPosIKController
 
 
 _robot = get_material("robot")
@@ -107,12 +134,14 @@ class OpenManipulatorP(BaseAgent):
     gripper_joint_names = ["finger_left_joint", "finger_right_joint"]
     ee_link_name = "tcp"
 
-    # Tool-centre-point workspace of pd_ee_pos in the base frame (m): the circle (0.15 to 0.55 m in
-    # front of the base) as far as the arm reaches with its tool at TOOL_PITCH, from 1.5 cm to
-    # 20 cm above the table top; every point of it has an IK solution (tested).
-    ee_workspace = ((0.12, -0.25, 0.015), (0.50, 0.25, 0.20))
+    # Tool-centre workspace of pd_ee_pos in the base frame (m): the reference's 0.7 m square centred
+    # on the circle (0 to 0.7 m in front of the base, +-0.35 m across; ManipulateSound's
+    # ACTION_RANGE_VEC), all of it within the arm's reach (tested). Height from 1.5 cm, where the
+    # fingertips meet our 4.5 cm cubes low, to the reference's 15 cm.
+    ee_workspace = ((0.0, -0.35, 0.03), (0.70, 0.35, 0.15))
 
-    # Tool centre 0.2 m above the table, 0.22 m in front of the base, at TOOL_PITCH, gripper closed.
+    # Tool centre 0.2 m above the table, 0.22 m in front of the base, tool 60 degrees down, gripper
+    # closed; every pd_ee_pos IK solve starts here.
     keyframes = dict(
         rest=Keyframe(
             qpos=np.array([0.0, -0.7872, 0.6414, 0.0, 1.193, 0.0, 0.0, 0.0]),
@@ -134,9 +163,10 @@ class OpenManipulatorP(BaseAgent):
         arm = dict(joint_names=self.arm_joint_names, stiffness=self.arm_stiffness,
                    damping=self.arm_damping, force_limit=self.arm_force_limit)
         low, high = self.ee_workspace
-        arm_pd_ee_pos = PDEEAbsPosControllerConfig(
-            pos_lower=list(low), pos_upper=list(high), ee_link=self.ee_link_name,
-            urdf_path=self.urdf_path, **arm)
+        arm_pd_ee_pos = PDEEPosIKControllerConfig(
+            lower=None, upper=None, pos_lower=low, pos_upper=high, q_start=tuple(self.keyframes["rest"].qpos[:6]),
+            joint_velocity=tuple(self.joint_velocity[name] for name in self.arm_joint_names),
+            ee_link=self.ee_link_name, urdf_path=self.urdf_path, **arm)
         arm_pd_ee_delta_pos = PDEEPosControllerConfig(
             pos_lower=-0.05, pos_upper=0.05, ee_link=self.ee_link_name, urdf_path=self.urdf_path, **arm)
         arm_pd_joint_delta_pos = PDJointPosControllerConfig(lower=-0.1, upper=0.1, use_delta=True, **arm)
@@ -150,6 +180,16 @@ class OpenManipulatorP(BaseAgent):
             pd_ee_delta_pos=dict(arm=arm_pd_ee_delta_pos, gripper=gripper),
             pd_joint_delta_pos=dict(arm=arm_pd_joint_delta_pos, gripper=gripper),
         )
+
+    # rad/s (m/s for the fingers), the actuators' top speeds (urdf.JOINTS).
+    joint_velocity = {j.name: j.velocity for j in JOINTS if j.type != "fixed"}
+
+    def _after_loading_articulation(self):
+        # PhysX holds every joint to its actuator's speed: without it a PD drive at its force limit
+        # swings the light arm at up to 50 rad/s (every control mode, not only pd_ee_pos's paths).
+        for joint in self.robot.get_active_joints():
+            for obj in joint._objs:
+                obj.set_max_velocity(self.joint_velocity[joint.name])
 
     def _after_init(self):
         self.tcp = self.robot.links_map[self.ee_link_name]

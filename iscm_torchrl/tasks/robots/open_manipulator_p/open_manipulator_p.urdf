@@ -61,37 +61,37 @@
     <parent link="base_link"/><child link="link1"/>
     <origin xyz="0 0 0.126" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="6.5"/>
+    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="3.46622"/>
   </joint>
   <joint name="joint2" type="revolute">
     <parent link="link1"/><child link="link2"/>
     <origin xyz="0 0.069 0.033" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="6.5"/>
+    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="3.46622"/>
   </joint>
   <joint name="joint3" type="revolute">
     <parent link="link2"/><child link="link3"/>
     <origin xyz="0.03 -0.0115 0.264" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="6.5"/>
+    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="3.48717"/>
   </joint>
   <joint name="joint4" type="revolute">
     <parent link="link3"/><child link="link4"/>
     <origin xyz="0.195 -0.0575 0.03" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="6.5"/>
+    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="3.48717"/>
   </joint>
   <joint name="joint5" type="revolute">
     <parent link="link4"/><child link="link5"/>
     <origin xyz="0.063 0.045 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="6.5"/>
+    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="3.42434"/>
   </joint>
   <joint name="joint6" type="revolute">
     <parent link="link5"/><child link="link6"/>
     <origin xyz="0.123 -0.045 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="6.5"/>
+    <limit lower="-3.14159" upper="3.14159" effort="100" velocity="3.42434"/>
   </joint>
   <joint name="end_joint" type="fixed">
     <parent link="link6"/><child link="end_link"/>

@@ -25,7 +25,14 @@ URDF_PATH = Path(__file__).with_name("open_manipulator_p.urdf")
 
 JOINT_LIMIT = math.pi  # rad: the vendor library's limits (the vendor URDF says pi/2, which keeps a
 # tool pointing down from reaching past 0.45 m)
-JOINT_VELOCITY = 6.5  # rad/s
+# rad/s, each actuator's no-load speed, the fastest it turns (ROBOTIS e-manual, Dynamixel-P
+# specifications: emanual.robotis.com/docs/en/dxl/p/ph54-200-s500-r/, .../ph54-100-s500-r/,
+# .../ph42-020-s300-r/): PH54-200-S500-R (joints 1-2) 33.1 rev/min, PH54-100-S500-R (3-4) 33.3,
+# PH42-020-S300-R (5-6) 32.7. (Their continuous speeds, under rated load, are 29.0, 29.2 and 29.2.)
+RPM = 2 * math.pi / 60  # rad/s per rev/min
+PH54_200_VELOCITY = 33.1 * RPM
+PH54_100_VELOCITY = 33.3 * RPM
+PH42_020_VELOCITY = 32.7 * RPM
 FINGER_TRAVEL = 0.048  # m, each finger
 TCP_OFFSET = 0.14  # m, from the gripper base along the tool axis
 
@@ -59,7 +66,7 @@ class Joint:
     axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
     lower: float = -JOINT_LIMIT
     upper: float = JOINT_LIMIT
-    velocity: float = JOINT_VELOCITY
+    velocity: float = PH42_020_VELOCITY  # rad/s (m/s for a prismatic joint)
     effort: float = 100.0
 
 
@@ -80,10 +87,14 @@ LINKS: tuple[Link, ...] = (
 )
 
 JOINTS: tuple[Joint, ...] = (
-    Joint("joint1", "revolute", "base_link", "link1", (0.0, 0.0, 0.126), (0, 0, 1)),
-    Joint("joint2", "revolute", "link1", "link2", (0.0, 0.069, 0.033), (0, 1, 0)),
-    Joint("joint3", "revolute", "link2", "link3", (0.030, -0.0115, 0.264), (0, 1, 0)),
-    Joint("joint4", "revolute", "link3", "link4", (0.195, -0.0575, 0.030), (1, 0, 0)),
+    Joint("joint1", "revolute", "base_link", "link1", (0.0, 0.0, 0.126), (0, 0, 1),
+          velocity=PH54_200_VELOCITY),
+    Joint("joint2", "revolute", "link1", "link2", (0.0, 0.069, 0.033), (0, 1, 0),
+          velocity=PH54_200_VELOCITY),
+    Joint("joint3", "revolute", "link2", "link3", (0.030, -0.0115, 0.264), (0, 1, 0),
+          velocity=PH54_100_VELOCITY),
+    Joint("joint4", "revolute", "link3", "link4", (0.195, -0.0575, 0.030), (1, 0, 0),
+          velocity=PH54_100_VELOCITY),
     Joint("joint5", "revolute", "link4", "link5", (0.063, 0.045, 0.0), (0, 1, 0)),
     Joint("joint6", "revolute", "link5", "link6", (0.123, -0.045, 0.0), (1, 0, 0)),
     Joint("end_joint", "fixed", "link6", "end_link", (0.0, 0.0, 0.0)),

@@ -1,0 +1,128 @@
+"""Stateless position-only inverse kinematics for the OpenManipulator-Pro, as the paper's env does it.
+
+The reference env (xf-zhao/ManipulateSound, ``action_to_targets``) solves every action with ikpy for the
+tool's position only, from the same start every step, and takes the best fit whether or not the target
+is reachable: an action means one arm configuration wherever the arm was. :class:`PositionIK` does the
+same with damped least squares (pytorch_kinematics' chain and Jacobian, as ManiSkill's own GPU IK),
+started from the ``rest`` keyframe at every call, keeping the iterate nearest the target; the joints
+the position leaves free point the tool down as far as the position allows.
+
+Solving at every control step would cost tens of milliseconds on a CPU, so the solution is tabulated once
+on a grid over the workspace box and interpolated trilinearly (:meth:`PositionIK.__call__`): the same
+few tensor operations on physx_cpu and physx_cuda, batched over envs. The solution is smooth in the
+target inside the box (no branch switch from a fixed start; tested), so the interpolated joints put the
+tool within millimetres of the solved ones.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import pytorch_kinematics as pk
+import torch
+
+DAMPING = 0.05  # m, damped least squares' lambda: steps shrink where the Jacobian loses rank
+MAX_STEP = 0.2  # rad, the largest joint change of one iteration
+ORIENTATION_GAIN = 0.5  # rad per rad of tool-axis error, the null-space step towards a downward tool
+REFINE = 15  # last iterations on the position alone: the damped null space is not exact near full reach
+ITERATIONS = 50
+
+
+def solve_position_ik(chain: pk.SerialChain, targets: torch.Tensor, q_start: torch.Tensor,
+                      lower: torch.Tensor, upper: torch.Tensor, iterations: int = ITERATIONS) -> torch.Tensor:
+    """Joint angles [B, J] (rad) that put the chain's end at ``targets`` [B, 3] (m, chain root frame).
+
+    Damped least squares on the position rows of the Jacobian, every target from ``q_start`` [J],
+    joints clipped to [``lower``, ``upper``] [J]; returns each target's best iterate (the nearest fit
+    when the target is out of reach). The arm's spare freedom (6 joints, 3 coordinates) turns the
+    tool axis (the end link's x) towards straight down, in the position task's null space, so that it
+    never costs position: the wrist stays above the tool wherever the tool can point down, and the tool
+    tilts only as far as reaching takes. The last :data:`REFINE` iterations solve the position alone.
+    """
+    q = q_start.expand(targets.shape[0], -1).clone()
+    best_q, best_err = q.clone(), torch.full(targets.shape[:1], float("inf"), dtype=targets.dtype)
+    eye3, eyej = torch.eye(3, dtype=targets.dtype), torch.eye(q.shape[-1], dtype=targets.dtype)
+    down = torch.tensor([0.0, 0.0, -1.0], dtype=targets.dtype).expand_as(targets)
+    for i in range(iterations + 1):
+        jac, pose = chain.jacobian(q, ret_eef_pose=True)
+        jp, jo = jac[:, :3], jac[:, 3:]  # [B, 3, J]: linear and angular rows
+        e = targets - pose[:, :3, 3]  # [B, 3]
+        err = torch.linalg.norm(e, dim=-1)
+        better = err < best_err
+        best_q[better], best_err[better] = q[better], err[better]
+        # Position: dq = Jp^T (Jp Jp^T + lambda^2 I)^-1 e.
+        jp_pinv = jp.transpose(1, 2) @ torch.linalg.inv(jp @ jp.transpose(1, 2) + DAMPING**2 * eye3)  # [B, J, 3]
+        dq = (jp_pinv @ e.unsqueeze(-1)).squeeze(-1)
+        # Tool axis: the rotation a x d turns the axis a onto d; its gradient step, projected onto
+        # the position task's null space.
+        turn = torch.linalg.cross(pose[:, :3, 0], down)
+        gain = ORIENTATION_GAIN if i < iterations - REFINE else 0.0
+        dq_o = (jo.transpose(1, 2) @ turn.unsqueeze(-1)).squeeze(-1) * gain
+        dq = dq + ((eyej - jp_pinv @ jp) @ dq_o.unsqueeze(-1)).squeeze(-1)
+        dq = dq * (MAX_STEP / dq.abs().amax(-1, keepdim=True).clamp_min(MAX_STEP))
+        q = torch.minimum(torch.maximum(q + dq, lower), upper)
+    return best_q
+
+
+class PositionIK:
+    """Tabulated stateless position IK over an axis-aligned box: ``ik(p)`` [N, 3] (m) -> joints [N, J].
+
+    Args:
+        urdf: the robot's URDF text; ``end_link``: the link whose origin is placed (the tool centre).
+        q_start: [J] joint angles (rad) every solve starts from.
+        lower, upper: [J] joint limits (rad).
+        box_low, box_high: the box's corners (m, base frame); targets outside it are clipped to it.
+        spacing: m, the grid's largest spacing along each axis.
+    """
+
+    def __init__(self, urdf: str, end_link: str, q_start, lower, upper, box_low, box_high, spacing: float = 0.02):
+        self.chain = pk.build_serial_chain_from_urdf(urdf.encode(), end_link)
+        self.box_low = torch.tensor(box_low, dtype=torch.float64)
+        self.box_high = torch.tensor(box_high, dtype=torch.float64)
+        size = self.box_high - self.box_low
+        self.shape = tuple(int(n) for n in torch.ceil(size / spacing).long() + 1)  # nodes along x, y, z
+        axes = [torch.linspace(float(lo), float(hi), n, dtype=torch.float64)
+                for lo, hi, n in zip(self.box_low, self.box_high, self.shape)]
+        nodes = torch.stack(torch.meshgrid(*axes, indexing="ij"), dim=-1).reshape(-1, 3)
+        self.chain = self.chain.to(dtype=torch.float64)
+        t = lambda v: torch.as_tensor(v, dtype=torch.float64)  # noqa: E731
+        self.q_start, self.lower, self.upper = t(q_start), t(lower), t(upper)
+        q = solve_position_ik(self.chain, nodes, self.q_start, self.lower, self.upper)
+        self.table = q.reshape(*self.shape, -1)  # [X, Y, Z, J], float64 on the CPU
+        self._device_tables: dict[torch.device, torch.Tensor] = {}
+
+    def solve(self, targets: torch.Tensor) -> torch.Tensor:
+        """The untabulated solve: joints [B, J] (float64, CPU) for ``targets`` [B, 3] (m)."""
+        return solve_position_ik(self.chain, targets.to(torch.float64).cpu(), self.q_start, self.lower, self.upper)
+
+    def tool_position(self, q: torch.Tensor) -> torch.Tensor:
+        """Forward kinematics: the end link's position [B, 3] (m, base frame) at joints ``q`` [B, J]."""
+        return self.chain.forward_kinematics(q.to(torch.float64).cpu()).get_matrix()[:, :3, 3]
+
+    def __call__(self, p: torch.Tensor) -> torch.Tensor:
+        """Joints [N, J] (``p``'s dtype and device) for tool-centre targets ``p`` [N, 3] (m, base frame)."""
+        table = self._device_tables.get(p.device)
+        if table is None:
+            table = self._device_tables[p.device] = self.table.to(device=p.device, dtype=torch.float32)
+        low, high = self.box_low.to(p.device, torch.float32), self.box_high.to(p.device, torch.float32)
+        cells = torch.tensor(self.shape, device=p.device) - 1
+        u = ((p.float() - low) / (high - low)).clamp(0, 1) * cells  # [N, 3], grid units
+        i0 = torch.minimum(u.floor().long(), cells - 1)  # the cell's lower corner
+        f = u - i0  # [N, 3] in [0, 1]
+        q = 0
+        for corner in range(8):
+            bits = [(corner >> k) & 1 for k in range(3)]
+            idx = [i0[:, k] + bits[k] for k in range(3)]
+            w = torch.ones_like(f[:, 0])
+            for k in range(3):
+                w = w * (f[:, k] if bits[k] else 1 - f[:, k])
+            q = q + w.unsqueeze(-1) * table[idx[0], idx[1], idx[2]]
+        return q.to(p.dtype)
+
+
+@lru_cache(maxsize=4)
+def position_ik(urdf_path: str, end_link: str, q_start: tuple, lower: tuple, upper: tuple,
+                box_low: tuple, box_high: tuple) -> PositionIK:
+    """One :class:`PositionIK` a process for each robot and box: the table takes seconds to solve."""
+    with open(urdf_path) as f:
+        return PositionIK(f.read(), end_link, q_start, lower, upper, box_low, box_high)
