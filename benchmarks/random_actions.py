@@ -1,10 +1,10 @@
 """What uniform random actions do in a PushOut task: impacts, cube displacement and the arm's speed.
 
-Usage: ``python benchmarks/random_actions.py [--task PushOutThree-v1] [--episodes 20] [--seed 0]``
+Usage: ``python benchmarks/random_actions.py [--task PushOutThree-v1] [--episodes 20] [--seed 0] [--hold 1]``
 
 Episode ``k`` is reset with seed ``seed + k`` and driven by actions drawn uniformly in [-1, 1] from a
-generator seeded with ``seed + k``, so two checkouts compare on the same layouts and the same action
-draws. State observations (nothing rendered: contacts and motion do not depend on the camera), the
+generator seeded with ``seed + k``, each held for ``hold`` steps (1: a new one every step, the
+agents' seed frames), so two checkouts compare on the same layouts and the same action draws. State observations (nothing rendered: contacts and motion do not depend on the camera), the
 default control mode, physx_cpu. Per episode:
 
 - impacts: (step, cube) pairs with an impact impulse above zero (as ``iscm_torchrl.exploration``);
@@ -30,7 +30,7 @@ import iscm_torchrl.tasks  # noqa: F401
 from _report import print_table
 
 
-def run_episodes(task: str, episodes: int, seed: int) -> dict[str, np.ndarray]:
+def run_episodes(task: str, episodes: int, seed: int, hold: int = 1) -> dict[str, np.ndarray]:
     """Per-episode impacts, displacement (m), largest tool speed (m/s) and joint speed (rad/s)."""
     wrapped = gym.make(task, obs_mode="state")
     env = wrapped.unwrapped
@@ -40,9 +40,11 @@ def run_episodes(task: str, episodes: int, seed: int) -> dict[str, np.ndarray]:
         wrapped.reset(seed=seed + k)
         g = torch.Generator().manual_seed(seed + k)
         tcp = env.agent.tcp.pose.p.clone()
-        impacts, tool_speed, joint_speed, done = 0, 0.0, 0.0, False
+        impacts, tool_speed, joint_speed, done, t = 0, 0.0, 0.0, False, 0
         while not done:
-            action = torch.rand(env.single_action_space.shape, generator=g) * 2 - 1
+            if t % hold == 0:
+                action = torch.rand(env.single_action_space.shape, generator=g) * 2 - 1
+            t += 1
             _, _, term, trunc, info = wrapped.step(action)
             impacts += int((info["impact_impulse"] > 0).sum())
             new_tcp = env.agent.tcp.pose.p.clone()
@@ -68,12 +70,13 @@ def main() -> None:
     parser.add_argument("--task", default="PushOutThree-v1")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--hold", type=int, default=1, help="steps each drawn action is held")
     args = parser.parse_args()
-    r = run_episodes(args.task, args.episodes, args.seed)
-    rows = [[args.task, str(args.episodes), _mean_ci(r["impacts"]), _mean_ci(r["displacement"]),
+    r = run_episodes(args.task, args.episodes, args.seed, args.hold)
+    rows = [[args.task, str(args.hold), str(args.episodes), _mean_ci(r["impacts"]), _mean_ci(r["displacement"]),
              _mean_ci(r["tool_speed"]), f"{r['tool_speed'].max():.2f}", f"{r['joint_speed'].max():.2f}"]]
     print_table(f"uniform random actions, seeds {args.seed}-{args.seed + args.episodes - 1}",
-                ["task", "episodes", "impacts an episode", "displacement (m)", "top tool speed an episode (m/s)",
+                ["task", "hold (steps)", "episodes", "impacts an episode", "displacement (m)", "top tool speed an episode (m/s)",
                  "top tool speed (m/s)", "top joint speed (rad/s)"], rows, numeric_from=1)
 
 

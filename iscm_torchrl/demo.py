@@ -44,7 +44,8 @@ def _main(cfg: DictConfig) -> None:
     from iscm_torchrl.tasks import PARTNER_NAMES
     from iscm_torchrl.tasks.scripted import scripted_push_actions
 
-    env = make_env(cfg.task.env_id, seed=cfg.seed, control_mode=cfg.task.control_mode)
+    env = make_env(cfg.task.env_id, seed=cfg.seed, control_mode=cfg.task.control_mode,
+                   cube_masses=str(cfg.task.cube_masses))
     td = env.reset()
     names = [MATERIAL_NAMES[i] for i in td["material_id"][0].tolist()]
     print(f"{cfg.task.env_id}, seed {cfg.seed}: cubes {', '.join(names)}")

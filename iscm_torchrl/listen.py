@@ -52,7 +52,8 @@ def _main(cfg: DictConfig) -> None:
     from iscm_torchrl.envs import make_env
     from iscm_torchrl.tasks.scripted import scripted_policy
 
-    env = make_env(cfg.task.env_id, seed=cfg.seed, frame_stack=1, control_mode=cfg.task.control_mode)
+    env = make_env(cfg.task.env_id, seed=cfg.seed, frame_stack=1, control_mode=cfg.task.control_mode,
+                   cube_masses=str(cfg.task.cube_masses))
     audio_tf = env.transform[0]
     torch.manual_seed(cfg.seed)
     td = env.reset()

@@ -119,7 +119,8 @@ def record(run: Path, stage: str, task: DictConfig | None, seed: int, episodes: 
 
     run_cfg = OmegaConf.load(run / "config.yaml")
     task = task_config(run_cfg.finetune_task) if task is None else task
-    env = make_env(task.env_id, sound=True, seed=seed, control_mode=task.control_mode, render_mode="rgb_array")
+    env = make_env(task.env_id, sound=True, seed=seed, control_mode=task.control_mode,
+                   cube_masses=str(task.cube_masses), render_mode="rgb_array")
     policy = load_acting_policy(policy_checkpoint(run, stage), run_cfg.preset, env)
     torch.manual_seed(seed)
     steps, views = rollout(env, policy, episodes)

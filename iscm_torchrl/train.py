@@ -64,7 +64,7 @@ def build_env(cfg: DictConfig, task: DictConfig, sound: bool, seed: int):
     from iscm_torchrl.envs import make_env
 
     env = make_env(task.env_id, sound=sound, seed=seed, control_mode=task.control_mode,
-                   num_envs=int(cfg.env.num_envs), device=cfg.env.device)
+                   cube_masses=str(task.cube_masses), num_envs=int(cfg.env.num_envs), device=cfg.env.device)
     env.append_transform(RewardSum())
     return env
 

@@ -33,6 +33,7 @@ CrossmodalMode = StrEnum("CrossmodalMode", "discriminator regressor", module=__n
 EncoderSize = StrEnum("EncoderSize", "paper lite", module=__name__)
 Precision = StrEnum("Precision", "bf16 fp32", module=__name__)
 RAdamStep = StrEnum("RAdamStep", "fused foreach", module=__name__)
+CubeMasses = StrEnum("CubeMasses", "real reference", module=__name__)
 ListenPolicy = StrEnum("ListenPolicy", "scripted random", module=__name__)
 # A trained stage: the name of its checkpoints, logs and summary entry. The order is the trainer's:
 # a stage's env seed is ``seed + 1000 * index``.
@@ -41,12 +42,13 @@ StageName = StrEnum("StageName", "pretrain finetune_full finetune_pr finetune_sc
 
 @dataclass
 class TaskConfig:
-    """A ``task/`` option: the ManiSkill env id, its control mode and episode length (steps)."""
+    """A ``task/`` option: the ManiSkill env id, its control mode, episode length (steps) and cube masses."""
 
     name: str = MISSING
     env_id: str = MISSING
     control_mode: str = MISSING
     max_episode_steps: int = MISSING
+    cube_masses: CubeMasses = CubeMasses.real  # a default: configs written before 2026-12-21 have none
 
 
 @dataclass
