@@ -157,3 +157,15 @@ def test_rest_keyframe_and_mimic_gripper(three_state):
     q = env.agent.robot.get_qpos()[0]
     assert q[6] == pytest.approx(0.048, abs=2e-3) and q[7] == pytest.approx(q[6].item(), abs=1e-3)
     env.step(PARK)
+
+
+def test_ik_table_kept_on_disk_is_the_solved_one(tmp_path, monkeypatch):
+    from iscm_torchrl.tasks.robots.open_manipulator_p.position_ik import position_ik
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    q0 = tuple(OpenManipulatorP.keyframes["rest"].qpos[:6])
+    args = (str(om_urdf.URDF_PATH), "tcp", q0, (-np.pi,) * 6, (np.pi,) * 6, *OpenManipulatorP.ee_workspace)
+    solved = position_ik.__wrapped__(*args)  # no file yet: solves and writes it
+    (written,) = (tmp_path / "iscm_torchrl").glob("position_ik_*.pt")
+    loaded = position_ik.__wrapped__(*args)
+    assert torch.equal(loaded.table, solved.table) and torch.equal(torch.load(written), solved.table)

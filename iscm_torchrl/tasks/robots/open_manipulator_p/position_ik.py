@@ -9,14 +9,18 @@ the position leaves free point the tool down as far as the position allows.
 
 Solving at every control step would cost tens of milliseconds on a CPU, so the solution is tabulated once
 on a grid over the workspace box and interpolated trilinearly (:meth:`PositionIK.__call__`): the same
-few tensor operations on physx_cpu and physx_cuda, batched over envs. The solution is smooth in the
+few tensor operations on physx_cpu and physx_cuda, batched over envs; the table is solved once a
+machine (:func:`position_ik` keeps it on disk). The solution is smooth in the
 target inside the box (no branch switch from a fixed start; tested), so the interpolated joints put the
 tool within millimetres of the solved ones.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 from functools import lru_cache
+from pathlib import Path
 
 import pytorch_kinematics as pk
 import torch
@@ -75,7 +79,8 @@ class PositionIK:
         spacing: m, the grid's largest spacing along each axis.
     """
 
-    def __init__(self, urdf: str, end_link: str, q_start, lower, upper, box_low, box_high, spacing: float = 0.02):
+    def __init__(self, urdf: str, end_link: str, q_start, lower, upper, box_low, box_high, spacing: float = 0.02,
+                 table: torch.Tensor | None = None):
         self.chain = pk.build_serial_chain_from_urdf(urdf.encode(), end_link)
         self.box_low = torch.tensor(box_low, dtype=torch.float64)
         self.box_high = torch.tensor(box_high, dtype=torch.float64)
@@ -87,8 +92,9 @@ class PositionIK:
         self.chain = self.chain.to(dtype=torch.float64)
         t = lambda v: torch.as_tensor(v, dtype=torch.float64)  # noqa: E731
         self.q_start, self.lower, self.upper = t(q_start), t(lower), t(upper)
-        q = solve_position_ik(self.chain, nodes, self.q_start, self.lower, self.upper)
-        self.table = q.reshape(*self.shape, -1)  # [X, Y, Z, J], float64 on the CPU
+        if table is None:
+            table = solve_position_ik(self.chain, nodes, self.q_start, self.lower, self.upper).reshape(*self.shape, -1)
+        self.table = table  # [X, Y, Z, J], rad, float64 on the CPU
         self._device_tables: dict[torch.device, torch.Tensor] = {}
 
     def solve(self, targets: torch.Tensor) -> torch.Tensor:
@@ -123,6 +129,21 @@ class PositionIK:
 @lru_cache(maxsize=4)
 def position_ik(urdf_path: str, end_link: str, q_start: tuple, lower: tuple, upper: tuple,
                 box_low: tuple, box_high: tuple) -> PositionIK:
-    """One :class:`PositionIK` a process for each robot and box: the table takes seconds to solve."""
-    with open(urdf_path) as f:
-        return PositionIK(f.read(), end_link, q_start, lower, upper, box_low, box_high)
+    """One :class:`PositionIK` a process for each robot and box. The table takes seconds to solve, so it
+    is also kept on disk (``$XDG_CACHE_HOME/iscm_torchrl``, else ``~/.cache/iscm_torchrl``) under a hash
+    of everything it depends on, this module's source included: a later process loads the same numbers."""
+    urdf = Path(urdf_path).read_text()
+    key = hashlib.sha256(repr((urdf, end_link, q_start, lower, upper, box_low, box_high,
+                               Path(__file__).read_text())).encode()).hexdigest()[:20]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "iscm_torchrl" / f"position_ik_{key}.pt"
+    table = torch.load(cache) if cache.exists() else None
+    ik = PositionIK(urdf, end_link, q_start, lower, upper, box_low, box_high, table=table)
+    if table is None:
+        try:  # atomically: parallel processes may write the same file
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            tmp = cache.with_suffix(f".{os.getpid()}.tmp")
+            torch.save(ik.table, tmp)
+            os.replace(tmp, cache)
+        except OSError:  # a read-only home: solve again next time
+            pass
+    return ik
