@@ -4,8 +4,9 @@ Usage: ``python benchmarks/random_actions.py [--task PushOutThree-v1] [--episode
 
 Episode ``k`` is reset with seed ``seed + k`` and driven by actions drawn uniformly in [-1, 1] from a
 generator seeded with ``seed + k``, each held for ``hold`` steps (1: a new one every step, the
-agents' seed frames), so two checkouts compare on the same layouts and the same action draws. State observations (nothing rendered: contacts and motion do not depend on the camera), the
-default control mode, physx_cpu. Per episode:
+agents' seed frames), so two checkouts compare on the same layouts and the same action draws. State
+observations (nothing rendered: contacts and motion do not depend on the camera), the default
+control mode, physx_cpu. Per episode:
 
 - impacts: (step, cube) pairs with an impact impulse above zero (as ``iscm_torchrl.exploration``);
 - displacement: m, each cube's xy distance from its start at the episode's end, summed over cubes;
@@ -76,8 +77,8 @@ def main() -> None:
     rows = [[args.task, str(args.hold), str(args.episodes), _mean_ci(r["impacts"]), _mean_ci(r["displacement"]),
              _mean_ci(r["tool_speed"]), f"{r['tool_speed'].max():.2f}", f"{r['joint_speed'].max():.2f}"]]
     print_table(f"uniform random actions, seeds {args.seed}-{args.seed + args.episodes - 1}",
-                ["task", "hold (steps)", "episodes", "impacts an episode", "displacement (m)", "top tool speed an episode (m/s)",
-                 "top tool speed (m/s)", "top joint speed (rad/s)"], rows, numeric_from=1)
+                ["task", "hold (steps)", "episodes", "impacts an episode", "displacement (m)",
+                 "top tool speed an episode (m/s)", "top tool speed (m/s)", "top joint speed (rad/s)"], rows)
 
 
 if __name__ == "__main__":

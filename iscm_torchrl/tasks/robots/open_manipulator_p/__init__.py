@@ -2,4 +2,4 @@
 
 from .open_manipulator_p import OpenManipulatorP, PDEEPosIKController, PDEEPosIKControllerConfig
 
-__all__ = ["OpenManipulatorP", "PDEEAbsPosController", "PDEEAbsPosControllerConfig"]
+__all__ = ["OpenManipulatorP", "PDEEPosIKController", "PDEEPosIKControllerConfig"]

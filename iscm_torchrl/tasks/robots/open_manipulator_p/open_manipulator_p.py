@@ -34,20 +34,20 @@ from iscm_torchrl.materials import get_material
 from .position_ik import position_ik
 from .urdf import JOINTS, URDF_PATH
 
+
 class PDEEPosIKController(PDJointPosController):
     """Absolute tool-centre position control through stateless position-only IK, as the paper's env.
 
     An action [N, 3] in [-1, 1] maps linearly onto :attr:`PDEEPosIKControllerConfig.pos_lower` ..
-    ``pos_upper`` (m, base frame); :mod:`.position_ik` turns a target into joint angles that do not depend
-    on where the arm is (the tool's orientation left free). The commanded tool centre runs to the target
-    along a straight line, as fast as the slowest joint allows at its actuator's speed
-    (:attr:`PDEEPosIKControllerConfig.joint_velocity`); at every physics substep its IK solution is the
-    drives' position target and the solution's rate their velocity target, so that the joints track
-    the path instead of lagging it (and PhysX holds each joint to that speed:
-    :meth:`OpenManipulatorP._after_loading_articulation`). The line stays inside the box, so the tool
-    does not sweep through the table between two low targets, as straight joint-space moves do.
+    ``pos_upper`` (m, base frame); :mod:`.position_ik` turns the target into joint angles that do not
+    depend on where the arm is (the tool's orientation left free). The joints then move there together,
+    along the straight joint path, as fast as the joint with the farthest to go relative to its
+    actuator's speed allows (:attr:`PDEEPosIKControllerConfig.joint_velocity`): at every physics substep
+    the path's next point is the drives' position target and its rate their velocity target, so that
+    the joints track the path instead of lagging it; PhysX holds each joint to the same speed
+    (:meth:`OpenManipulatorP._after_loading_articulation`).
 
-    State (:meth:`get_state`): the target and the commanded point, [N, 3] m each.
+    State (:meth:`get_state`): the goal and the path's current point, [N, J] rad each.
     """
 
     config: "PDEEPosIKControllerConfig"
@@ -64,9 +64,8 @@ class PDEEPosIKController(PDJointPosController):
         self.ik = position_ik(self.config.urdf_path, self.config.ee_link, tuple(self.config.q_start),
                               tuple(limits[:, 0]), tuple(limits[:, 1]),
                               tuple(self.config.pos_lower), tuple(self.config.pos_upper))
-        dt = 1.0 / (self._sim_steps * self._control_freq)  # s, one physics substep
-        self._dt = dt
-        self._max_dq = torch.tensor(self.config.joint_velocity, device=self.device) * dt  # [J], rad a substep
+        self._dt = 1.0 / (self._sim_steps * self._control_freq)  # s, one physics substep
+        self._max_dq = torch.tensor(self.config.joint_velocity, device=self.device) * self._dt  # [J], rad
 
     def reset(self):
         super().reset()
@@ -78,8 +77,7 @@ class PDEEPosIKController(PDJointPosController):
 
     def set_action(self, action: torch.Tensor) -> None:
         """Send the tool centre to the target ``action`` [N, 3] (normalised)."""
-        self._target_pos = self._preprocess_action(action).clone()
-        self._goal_qpos = self.ik(self._target_pos)
+        self._goal_qpos = self.ik(self._preprocess_action(action))
 
     def before_simulation_step(self):
         q0 = self._command_qpos
