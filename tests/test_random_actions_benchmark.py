@@ -1,5 +1,5 @@
-"""benchmarks/random_actions.py, run as docs/results_notes.md writes it (fewer episodes): its table's
-numbers are read back and checked against what the arm can do."""
+"""The exploration scripts of benchmarks/ run as docs/results_notes.md writes them, their tables
+read back: against what the arm can do, and against the notes' rows."""
 
 import re
 import subprocess
@@ -21,3 +21,15 @@ def test_random_actions_benchmark_prints_impacts_and_speeds_within_the_limits():
     assert impacts >= 0 and re.fullmatch(r"-?\d+\.\d\d \[.*\]", cells[4])
     # The actuators' no-load speeds (3.4-3.5 rad/s) bound the joints; the tool stays under 3 m/s.
     assert 0.5 < top_tool < 3.0 and 1.0 < top_joint < 3.5 * 1.15
+
+
+def test_pretrain_exploration_rows_are_the_notes_rows():
+    """benchmarks/pretrain_exploration.py on the committed runs prints the rows that
+    docs/results_notes.md's table on the fixed arm holds (so the table is what the logs say)."""
+    notes = (ROOT / "docs" / "results_notes.md").read_text()
+    for root, label in (("results/study", "before"), ("results/arm_explore", "after")):
+        r = subprocess.run([sys.executable, "benchmarks/pretrain_exploration.py", root, label], cwd=ROOT,
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr[-2000:]
+        rows = r.stdout.strip().splitlines()
+        assert rows and all(row in notes.splitlines() for row in rows), rows
