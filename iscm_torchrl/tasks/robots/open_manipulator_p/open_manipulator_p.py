@@ -134,8 +134,8 @@ class OpenManipulatorP(BaseAgent):
 
     # Tool-centre workspace of pd_ee_pos in the base frame (m): the reference's 0.7 m square centred
     # on the circle (0 to 0.7 m in front of the base, +-0.35 m across; ManipulateSound's
-    # ACTION_RANGE_VEC), all of it within the arm's reach (tested). Height from 1.5 cm, where the
-    # fingertips meet our 4.5 cm cubes low, to the reference's 15 cm.
+    # ACTION_RANGE_VEC), all of it within the arm's reach (tested). Height from 3 cm, where the
+    # fingertips meet our 4.5 cm cubes low and the arm's paths clear the table, to the reference's 15 cm.
     ee_workspace = ((0.0, -0.35, 0.03), (0.70, 0.35, 0.15))
 
     # Tool centre 0.2 m above the table, 0.22 m in front of the base, tool 60 degrees down, gripper

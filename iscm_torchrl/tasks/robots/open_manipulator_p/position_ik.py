@@ -8,7 +8,7 @@ started from the ``rest`` keyframe at every call, keeping the iterate nearest th
 the position leaves free point the tool down as far as the position allows.
 
 Solving at every control step would cost tens of milliseconds on a CPU, so the solution is tabulated once
-on a grid over the workspace box and interpolated trilinearly (:meth:`PositionIK.__call__`): the same
+on a grid over the workspace box and interpolated trilinearly (:meth:`PositionIK.__call__`, torch's ``grid_sample``): the same
 few tensor operations on physx_cpu and physx_cuda, batched over envs; the table is solved once a
 machine (:func:`position_ik` keeps it on disk). The solution is smooth in the
 target inside the box (no branch switch from a fixed start; tested), so the interpolated joints put the
@@ -95,7 +95,7 @@ class PositionIK:
         if table is None:
             table = solve_position_ik(self.chain, nodes, self.q_start, self.lower, self.upper).reshape(*self.shape, -1)
         self.table = table  # [X, Y, Z, J], rad, float64 on the CPU
-        self._device_tables: dict[torch.device, torch.Tensor] = {}
+        self._device_tables: dict[torch.device, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
 
     def solve(self, targets: torch.Tensor) -> torch.Tensor:
         """The untabulated solve: joints [B, J] (float64, CPU) for ``targets`` [B, 3] (m)."""
@@ -107,23 +107,16 @@ class PositionIK:
 
     def __call__(self, p: torch.Tensor) -> torch.Tensor:
         """Joints [N, J] (``p``'s dtype and device) for tool-centre targets ``p`` [N, 3] (m, base frame)."""
-        table = self._device_tables.get(p.device)
-        if table is None:
-            table = self._device_tables[p.device] = self.table.to(device=p.device, dtype=torch.float32)
-        low, high = self.box_low.to(p.device, torch.float32), self.box_high.to(p.device, torch.float32)
-        cells = torch.tensor(self.shape, device=p.device) - 1
-        u = ((p.float() - low) / (high - low)).clamp(0, 1) * cells  # [N, 3], grid units
-        i0 = torch.minimum(u.floor().long(), cells - 1)  # the cell's lower corner
-        f = u - i0  # [N, 3] in [0, 1]
-        q = 0
-        for corner in range(8):
-            bits = [(corner >> k) & 1 for k in range(3)]
-            idx = [i0[:, k] + bits[k] for k in range(3)]
-            w = torch.ones_like(f[:, 0])
-            for k in range(3):
-                w = w * (f[:, k] if bits[k] else 1 - f[:, k])
-            q = q + w.unsqueeze(-1) * table[idx[0], idx[1], idx[2]]
-        return q.to(p.dtype)
+        if p.device not in self._device_tables:
+            # grid_sample's layout: channels J, then depth z, height y, width x; its grid's last axis is (x, y, z).
+            self._device_tables[p.device] = (self.table.permute(3, 2, 1, 0).unsqueeze(0).to(p.device, torch.float32),
+                                             self.box_low.to(p.device, torch.float32),
+                                             self.box_high.to(p.device, torch.float32))
+        table, low, high = self._device_tables[p.device]
+        grid = ((p.float() - low) / (high - low) * 2 - 1).clamp(-1, 1)  # [N, 3], the box as [-1, 1]
+        q = torch.nn.functional.grid_sample(table, grid.view(1, -1, 1, 1, 3), mode="bilinear",  # trilinear in 3-D
+                                            padding_mode="border", align_corners=True)  # [1, J, N, 1, 1]
+        return q.view(table.shape[1], -1).T.to(p.dtype)
 
 
 @lru_cache(maxsize=4)
