@@ -7,8 +7,9 @@ same with damped least squares (pytorch_kinematics' chain and Jacobian, as ManiS
 started from the ``rest`` keyframe at every call, keeping the iterate nearest the target; the joints
 the position leaves free point the tool down as far as the position allows.
 
-Solving at every control step would cost tens of milliseconds on a CPU, so the solution is tabulated once
-on a grid over the workspace box and interpolated trilinearly (:meth:`PositionIK.__call__`, torch's ``grid_sample``): the same
+Solving at every control step would cost tens of milliseconds on a CPU, so the solution is tabulated
+once on a grid over the workspace box and interpolated trilinearly (:meth:`PositionIK.__call__`, torch's
+``grid_sample``): the same
 few tensor operations on physx_cpu and physx_cuda, batched over envs; the table is solved once a
 machine (:func:`position_ik` keeps it on disk). The solution is smooth in the
 target inside the box (no branch switch from a fixed start; tested), so the interpolated joints put the
