@@ -208,7 +208,8 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     updater = CuriosityDDPG(modules, curiosity, stage="pretrain" if pretrain else "finetune",
                             encoder_loss=encoder_loss, gamma=p.gamma, tau=p.tau, lr=p.lr,
                             smoothing_std=p.smoothing_std, target_critic=target_critic,
-                            precision=resolve_precision(p.precision, device), radam=p.radam, seed=seed)
+                            precision=resolve_precision(p.precision, device), radam=p.radam,
+                            update_steps=p.update_steps, critic_regression=p.critic_regression, seed=seed)
     policy = build_policy(modules)
     if not (cfg.resume and ckpt_path.exists()):  # a fresh start: no transitions of an earlier start
         shutil.rmtree(checkpoint.replay_dir(ckpt_path), ignore_errors=True)

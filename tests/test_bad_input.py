@@ -21,6 +21,8 @@ CASES = [
     ("train", ["preset.gamma=abc"], "preset.gamma: Value 'abc' of type 'str' could not be converted to Float"),
     ("train", ["preset.batch_size=1.5"], "preset.batch_size: Value '1.5' of type 'float' could not be converted"),
     ("train", ["preset.radam=adam"], "preset.radam: Invalid value 'adam', expected one of [fused, foreach]"),
+    ("train", ["preset.update_steps=both"], "preset.update_steps: Invalid value 'both', expected one of [sequential, joint]"),
+    ("train", ["preset.critic_regression=max"], "preset.critic_regression: Invalid value 'max', expected one of [heads, min]"),
     ("train", ["preset.smoothing_std=-0.1"], "preset.smoothing_std must be >= 0 (0: deterministic actions), got -0.1"),
     ("train", ["resume=maybe"], "resume: Value 'maybe' is not a valid bool"),
     ("train", ["agent.alpha=abc"], "agent.alpha: Value 'abc' of type 'str' could not be converted to Float"),

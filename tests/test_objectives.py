@@ -335,6 +335,53 @@ def test_critic_regresses_both_heads_onto_the_clipped_double_q_target():
     assert loss.item() == pytest.approx(expect.item(), rel=1e-5)
 
 
+def test_critic_regression_min_regresses_the_minimum_alone():
+    """critic_regression=min (round 1's): loss = MSE(min(Q1, Q2), y), the same target as the reference's."""
+    up = agent(stage="finetune", curiosity=None, smoothing_std=0.0, gamma=0.9, critic_regression="min")
+    td = up.encode(pixel_batch())
+    loss, meta = up.ddpg.loss_value(td)
+    with torch.no_grad():
+        q = _heads(up.modules.critic, td["features"], td["action"])
+    y = meta["target_value"].unsqueeze(-1)
+    assert loss.item() == pytest.approx(F.mse_loss(q.amin(-1, keepdim=True), y).item(), rel=1e-5)
+    assert loss.item() != pytest.approx((F.mse_loss(q[:, :1], y) + F.mse_loss(q[:, 1:], y)).item(), rel=1e-3)
+    with pytest.raises(ValueError, match="unknown regression 'max'; allowed: heads, min"):
+        agent(stage="finetune", curiosity=None, critic_regression="max")
+
+
+@pytest.mark.parametrize("curiosity", ["icm", None])
+def test_joint_update_steps_every_optimizer_on_the_losses_before_any_step(curiosity):
+    """update_steps=joint (round 1's): each optimizer's step is the one its gradient of the summed losses,
+    all taken on the models before the update, gives; the reference's steps differ (later losses see the
+    stepped models)."""
+    stage = "pretrain" if curiosity else "finetune"
+    joint, manual = agent(stage, curiosity, update_steps="joint"), agent(stage, curiosity, update_steps="joint")
+    sequential = agent(stage, curiosity)
+    batch = pixel_batch()
+    torch.manual_seed(1)
+    td = manual.encode(batch)
+    losses = dict(manual.curiosity_losses(td)) if curiosity else {}
+    losses["value"], _ = manual.ddpg.loss_value(td)
+    losses["actor"], _ = manual.ddpg.loss_actor(td)
+    params = [p for opt in manual.optimizers.values() for g in opt.param_groups for p in g["params"]]
+    total = sum(v for k, v in losses.items() if k.startswith("loss_") or k in ("value", "actor"))
+    grads = torch.autograd.grad(total, params, allow_unused=True)
+    for p, g in zip(params, grads):
+        p.grad = g
+    for opt in manual.optimizers.values():
+        opt.step()
+    for up in (joint, sequential):
+        torch.manual_seed(1)
+        up(batch)
+    for name in ("actor", "critic"):
+        ours, expect = _params(getattr(joint.modules, name)), _params(getattr(manual.modules, name))
+        assert all(torch.equal(a, b) for a, b in zip(ours, expect)), name
+    # (RAdam's first steps are lr times the gradient: the difference is small, but not zero)
+    assert not all(torch.equal(a, b) for a, b in zip(_params(joint.modules.actor), _params(sequential.modules.actor)))
+    with pytest.raises(ValueError, match="unknown update_steps 'both'; allowed: sequential, joint"):
+        agent(update_steps="both")
+
+
 def test_actor_loss_is_minus_the_mean_of_min_q():
     up = agent(stage="finetune", curiosity=None, smoothing_std=0.0)
     td = up.encode(pixel_batch())

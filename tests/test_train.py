@@ -203,15 +203,19 @@ def test_resume_before_any_checkpoint_starts_the_logs_over(tmp_path):
     assert [s for s, _ in read_csv(fps)] == steps  # the run again, logged once
 
 
-def test_smoothing_std_reaches_the_update(tmp_path):
-    """``preset.smoothing_std`` is the noise of the TD target's and the actor loss's actions: the same
-    seed with 0 (round 1's deterministic actions) fits another critic from its first updates on."""
+def test_update_settings_reach_the_update(tmp_path):
+    """``preset.smoothing_std`` (0: round 1's deterministic actions), ``preset.update_steps=joint`` and
+    ``preset.critic_regression=min`` (round 1's) each fit another critic within the first 30 updates than
+    the reference's settings do, at the same seed (the first update's loss is the same in a joint one)."""
     losses = {}
-    for std in ("0.2", "0"):
-        run_dir = tmp_path / f"std{std}"
-        r = train("agent=ddpg", "preset=smoke", "preset.finetune_frames=160", f"preset.smoothing_std={std}",
-                  f"run_dir={run_dir}")
+    for setting in ("reference", "preset.smoothing_std=0", "preset.update_steps=joint", "preset.critic_regression=min"):
+        run_dir = tmp_path / setting.replace("=", "_")
+        r = train("agent=ddpg", "preset=smoke", "preset.finetune_frames=160", f"run_dir={run_dir}",
+                  *([setting] if setting != "reference" else []))
         assert r.returncode == 0, r.stderr[-2000:]
-        losses[std] = read_csv(run_dir / "logs" / "finetune_scratch" / "scalars" / "train" / "loss_value.csv")
-    assert [f for f, _ in losses["0.2"]] == [f for f, _ in losses["0"]] and losses["0"]
-    assert losses["0.2"][0][1] != pytest.approx(losses["0"][0][1], rel=1e-6)
+        losses[setting] = read_csv(run_dir / "logs" / "finetune_scratch" / "scalars" / "train" / "loss_value.csv")
+    reference = losses.pop("reference")
+    assert reference
+    for setting, logged in losses.items():
+        assert [f for f, _ in logged] == [f for f, _ in reference], setting
+        assert logged[-1][1] != pytest.approx(reference[-1][1], rel=1e-6), setting

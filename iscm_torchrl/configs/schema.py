@@ -33,6 +33,8 @@ CrossmodalMode = StrEnum("CrossmodalMode", "discriminator regressor", module=__n
 EncoderSize = StrEnum("EncoderSize", "paper lite", module=__name__)
 Precision = StrEnum("Precision", "bf16 fp32", module=__name__)
 RAdamStep = StrEnum("RAdamStep", "fused foreach", module=__name__)
+UpdateSteps = StrEnum("UpdateSteps", "sequential joint", module=__name__)
+CriticRegression = StrEnum("CriticRegression", "heads min", module=__name__)
 CubeMasses = StrEnum("CubeMasses", "real reference", module=__name__)
 ListenPolicy = StrEnum("ListenPolicy", "scripted random", module=__name__)
 # A trained stage: the name of its checkpoints, logs and summary entry. The order is the trainer's:
@@ -98,6 +100,9 @@ class PresetConfig:
     checkpoint_every: int = MISSING
     precision: Precision = MISSING
     radam: RAdamStep = MISSING
+    # defaults: configs written before 2026-12-21 have neither
+    update_steps: UpdateSteps = UpdateSteps.sequential
+    critic_regression: CriticRegression = CriticRegression.heads
 
 
 @dataclass

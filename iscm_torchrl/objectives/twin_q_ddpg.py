@@ -5,7 +5,8 @@ The reference code's critic has one trunk and two heads; its TD target and its a
 one value per sample, so the critic writes the minimum at ``state_action_value`` (what DDPGLoss's
 actor loss and its value estimator read: the target is the minimum of the target critic's heads)
 and both heads at ``state_action_value_heads``; this subclass changes only the regression, to the
-sum over the heads. ``grad_keys`` names inputs whose graph the critic loss keeps (DDPGLoss detaches
+sum over the heads (``regression="heads"``, the reference's), or keeps DDPGLoss's own regression of
+the minimum (``regression="min"``, our round 1's: only the lower head gets a gradient). ``grad_keys`` names inputs whose graph the critic loss keeps (DDPGLoss detaches
 every input): ``["features"]`` lets the critic train the encoder, as URLB's DDPG does.
 
 Example::
@@ -37,7 +38,9 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import DDPGLoss
 from torchrl.objectives.utils import distance_loss
 
-__all__ = ["TwinQDDPGLoss"]
+__all__ = ["TwinQDDPGLoss", "REGRESSIONS"]
+
+REGRESSIONS = ("heads", "min")
 
 
 class TwinQDDPGLoss(DDPGLoss):
@@ -47,6 +50,8 @@ class TwinQDDPGLoss(DDPGLoss):
         actor_network, value_network: as ``DDPGLoss``; the value network writes
             ``state_action_value`` [B, 1] (the minimum) and ``state_action_value_heads`` [B, 2].
         grad_keys: inputs of the value network that keep their graph in the value loss.
+        regression: what the value loss regresses to the target: ``"heads"``, each of Q1 and Q2 (the
+            loss is their sum), or ``"min"``, min(Q1, Q2) alone.
         **kwargs: ``DDPGLoss``'s keyword arguments.
     """
 
@@ -63,9 +68,13 @@ class TwinQDDPGLoss(DDPGLoss):
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
 
-    def __init__(self, actor_network, value_network, *, grad_keys: Sequence[NestedKey] = (), **kwargs):
+    def __init__(self, actor_network, value_network, *, grad_keys: Sequence[NestedKey] = (),
+                 regression: str = "heads", **kwargs):
+        if regression not in REGRESSIONS:
+            raise ValueError(f"unknown regression {regression!r}; allowed: {', '.join(REGRESSIONS)}")
         super().__init__(actor_network, value_network, **kwargs)
         self.grad_keys = list(grad_keys)
+        self.regressed_key = "state_action_value_heads" if regression == "heads" else "state_action_value"
 
     def loss_value(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         weights = self._maybe_get_priority_weight(tensordict)
@@ -74,12 +83,12 @@ class TwinQDDPGLoss(DDPGLoss):
             td_copy.set(key, tensordict.get(key))
         with self.value_network_params.to_module(self.value_network, preserve_module_state=False):
             self.value_network(td_copy)
-        heads = td_copy.get(self.tensor_keys.state_action_value_heads).float()
+        values = td_copy.get(getattr(self.tensor_keys, self.regressed_key)).float()  # [B, 2] or [B, 1]
         target = self.value_estimator.value_estimate(tensordict, target_params=self._cached_target_params)
-        target = target.float().reshape(-1, 1).expand_as(heads)
-        loss_value = distance_loss(heads, target, loss_function=self.loss_function).sum(-1)
-        td_error = (heads - target).pow(2).sum(-1).detach()
+        target = target.float().reshape(-1, 1).expand_as(values)
+        loss_value = distance_loss(values, target, loss_function=self.loss_function).sum(-1)
+        td_error = (values - target).pow(2).sum(-1).detach()
         tensordict.set(self.tensor_keys.priority, td_error, inplace=True)
         with torch.no_grad():
-            metadata = {"td_error": td_error, "pred_value": heads.amin(-1), "target_value": target[:, 0]}
+            metadata = {"td_error": td_error, "pred_value": values.amin(-1), "target_value": target[:, 0]}
         return self._reduce_loss(loss_value, tensordict=tensordict, weights=weights), metadata

@@ -18,6 +18,11 @@ what the paper's code (``agent/icm.py``, ``agent/ddpg.py`` of xf-zhao/ISCM) runs
    detached features; one step of the actor's optimizer;
 6. ``SoftUpdate`` of the target critic (tau 0.01).
 
+That is ``update_steps="sequential"``, the reference's. ``"joint"`` is our round 1's: every loss of
+steps 3-5 on the models as they were before the update (the intrinsic reward and the actor's critic
+included), one backward of their sum, then every optimizer's step. ``critic_regression`` is
+:class:`TwinQDDPGLoss`'s ``regression``: ``"heads"`` (the reference's) or ``"min"`` (round 1's).
+
 What trains the encoder is ``encoder_loss``: ``"curiosity"`` (pre-training's default, the
 reference), ``"critic"`` (URLB's DDPG: the critic loss, through ``h``), or ``"none"`` (frozen:
 fine-tuning's default, DDPG from scratch of the reference included). The actor never does.
@@ -47,12 +52,13 @@ from .iscm import sound_label
 from .radam import FusedRAdam
 from .twin_q_ddpg import TwinQDDPGLoss
 
-__all__ = ["CuriosityDDPG", "STAGES", "ENCODER_LOSSES", "PRECISIONS", "RADAM_STEPS", "SATURATION"]
+__all__ = ["CuriosityDDPG", "STAGES", "ENCODER_LOSSES", "PRECISIONS", "RADAM_STEPS", "SATURATION", "UPDATE_STEPS"]
 
 STAGES = ("pretrain", "finetune")
 ENCODER_LOSSES = ("curiosity", "critic", "none")
 PRECISIONS = ("fp32", "bf16")
 RADAM_STEPS = {"fused": FusedRAdam, "foreach": functools.partial(torch.optim.RAdam, foreach=True)}
+UPDATE_STEPS = ("sequential", "joint")
 SATURATION = 0.95  # an action component within 0.05 of a bound counts as saturated
 
 
@@ -75,6 +81,8 @@ class CuriosityDDPG(nn.Module):
             pre-trained trunk is copied in.
         precision: ``"fp32"`` or ``"bf16"`` (autocast of the forward passes).
         radam: ``"fused"`` or ``"foreach"``: how the RAdam optimizers step (see the module docstring).
+        update_steps: ``"sequential"`` or ``"joint"`` (see the module docstring).
+        critic_regression: ``"heads"`` or ``"min"`` (see the module docstring).
         seed: seed of the update's generator (the shifts and the smoothing noise; checkpointed).
     """
 
@@ -82,7 +90,7 @@ class CuriosityDDPG(nn.Module):
                  encoder_loss: str | None = None, gamma: float = 0.99, tau: float = 0.01, lr: float = 1e-4,
                  augment: bool = True, smoothing_std: float = 0.2, smoothing_clip: float = 0.3,
                  target_critic: TensorDictModule | None = None, precision: str = "fp32", radam: str = "fused",
-                 seed: int = 0):
+                 update_steps: str = "sequential", critic_regression: str = "heads", seed: int = 0):
         super().__init__()
         if stage not in STAGES:
             raise ValueError(f"unknown stage {stage!r}; allowed: {', '.join(STAGES)}")
@@ -99,7 +107,10 @@ class CuriosityDDPG(nn.Module):
             raise ValueError(f"unknown precision {precision!r}; allowed: {', '.join(PRECISIONS)}")
         if radam not in RADAM_STEPS:
             raise ValueError(f"unknown radam step {radam!r}; allowed: {', '.join(RADAM_STEPS)}")
+        if update_steps not in UPDATE_STEPS:
+            raise ValueError(f"unknown update_steps {update_steps!r}; allowed: {', '.join(UPDATE_STEPS)}")
         self.stage, self.encoder_loss, self.precision = stage, encoder_loss, precision
+        self.joint = update_steps == "joint"
         self.modules = modules
         self.encoder = modules.encoder
         self.encoder.requires_grad_(encoder_loss != "none")
@@ -109,7 +120,8 @@ class CuriosityDDPG(nn.Module):
         smoothing = SmoothingNoise(smoothing_std, smoothing_clip, generator=self.generator)
         noisy_actor = TensorDictSequential(modules.actor, TensorDictModule(smoothing, ["action"], ["action"]))
         self.ddpg = TwinQDDPGLoss(noisy_actor, modules.critic, delay_actor=False, delay_value=True,
-                                  grad_keys=["features"] if encoder_loss == "critic" else ())
+                                  grad_keys=["features"] if encoder_loss == "critic" else (),
+                                  regression=critic_regression)
         self.ddpg.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
         self.ddpg.set_keys(reward="intrinsic_reward" if stage == "pretrain" else "reward")
         self.target_updater = SoftUpdate(self.ddpg, tau=tau)  # (it copies the online critic into the target)
@@ -154,17 +166,24 @@ class CuriosityDDPG(nn.Module):
         out: dict[str, torch.Tensor] = {}
         if self.curiosity is not None:
             out.update(self.curiosity_losses(td))
-            self._step(sum(v for k, v in out.items() if k.startswith("loss_")), "encoder", "curiosity")
-            with self._autocast():
-                reward = self.curiosity.intrinsic_reward(td)  # with the stepped models, as the reference
+            if self.joint:  # the reward this pass wrote, of the models before the update
+                reward = td.get(self.curiosity.tensor_keys.intrinsic_reward)
+            else:
+                self._step(sum(v for k, v in out.items() if k.startswith("loss_")), "encoder", "curiosity")
+                with self._autocast():
+                    reward = self.curiosity.intrinsic_reward(td)  # with the stepped models, as the reference
             out["intrinsic_reward"] = reward.mean()
             out.update(self._reward_by_sound(td, reward))
         with self._autocast():
             out["loss_value"], value = self.ddpg.loss_value(td)
-        self._step(out["loss_value"], "critic", *(("encoder",) if self.encoder_loss == "critic" else ()))
+        if not self.joint:
+            self._step(out["loss_value"], "critic", *(("encoder",) if self.encoder_loss == "critic" else ()))
         with self._autocast():
             out["loss_actor"], _ = self.ddpg.loss_actor(td)
-        self._step(out["loss_actor"], "actor")
+        if self.joint:
+            self._step(sum(v for k, v in out.items() if k.startswith("loss_")), *self.optimizers)
+        else:
+            self._step(out["loss_actor"], "actor")
         self.target_updater.step()
         with torch.no_grad(), self._autocast():
             action = self.modules.actor.module(td.get("features").detach()).float()
