@@ -17,8 +17,14 @@ Rows per agent, all from one run, interleaved so that each sees the same machine
 
 Every update is first run past RAdam's first 5 steps (momentum SGD, not the steps of a run).
 
-The last column is each row's speed over the plain fp32 update. Targets: ``cpu preset`` at 2x or
-more; ``TorchRL fp32`` at 0.9x or more (the composition costs under 10%).
+Per row: updates per second, the update's FLOPs (convolutions and matrix products, forward and
+backward, counted by torch's ``FlopCounterMode``; the optimizer steps and elementwise work are not
+counted), its GFLOP/s, and that rate as a fraction of this machine's own matrix-product rate in the
+row's precision (a 2048 x 2048 ``torch.mm`` in fp32 and in bf16, measured in the same run, best of
+``--repeats``); and the speed over the plain fp32 update. Targets: ``cpu preset`` at 60% or more of
+the matmul rate of its precision (issue 36); ``TorchRL fp32`` at 0.9x or more of plain fp32 (the
+composition costs under 10%). Then the profile of the cpu preset's ISCM update: its ten kernels
+(ATen operators) with the most time of their own, per update.
 """
 
 from __future__ import annotations
@@ -29,6 +35,9 @@ import time
 
 import torch
 from omegaconf import OmegaConf
+from torch.profiler import ProfilerActivity, profile
+from torch.utils._python_dispatch import TorchDispatchMode
+from torch.utils.flop_counter import flop_registry
 from tensordict import TensorDict
 
 from iscm_torchrl.allocator import keep_freed_memory
@@ -71,6 +80,58 @@ def _rate(update, batch, n: int) -> float:
     return n / (time.perf_counter() - t)
 
 
+def matmul_rate(dtype: torch.dtype, device: str, repeats: int, n: int = 2048) -> float:
+    """GFLOP/s of an ``n`` x ``n`` matrix product in ``dtype``, best of ``repeats`` timings of 10."""
+    a, b = (torch.randn(n, n, device=device).to(dtype) for _ in range(2))
+    torch.mm(a, b)
+    best = 0.0
+    for _ in range(repeats):
+        _sync(None)
+        t = time.perf_counter()
+        for _ in range(10):
+            torch.mm(a, b)
+        _sync(None)
+        best = max(best, 10 * 2 * n**3 / (time.perf_counter() - t) / 1e9)
+    return best
+
+
+class FlopCount(TorchDispatchMode):
+    """Sums the FLOPs of the operators torch's flop registry knows (convolutions, matrix products).
+
+    (torch's ``FlopCounterMode`` counts with the same registry, but its module tracker cannot hash
+    TensorDict parameters.)"""
+
+    def __init__(self):
+        super().__init__()
+        self.total = 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        out = func(*args, **kwargs)
+        if func._overloadpacket in flop_registry:
+            self.total += flop_registry[func._overloadpacket](*args, **kwargs, out_val=out)
+        return out
+
+
+def update_flops(update, batch) -> float:
+    """FLOPs of one call of ``update`` on ``batch``: convolutions and matrix products, both passes."""
+    with FlopCount() as counter:
+        update(batch)
+    return counter.total
+
+
+def top_kernels(update, batch, n: int, rows: int = 10) -> list[list[str]]:
+    """The ``rows`` ATen operators with the most self time over ``n`` updates: ms and calls an update, share."""
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(n):
+            update(batch)
+    events = [e for e in prof.key_averages() if e.key.startswith("aten::")]
+    total = sum(e.self_cpu_time_total for e in events)
+    events.sort(key=lambda e: e.self_cpu_time_total, reverse=True)
+    return [[e.key, f"{e.self_cpu_time_total / n / 1000:.1f}", f"{e.count / n:.0f}",
+             f"{e.self_cpu_time_total / total:.0%}"] for e in events[:rows]]
+
+
 def _sync(batch) -> None:
     if torch.cuda.is_available():
         torch.cuda.synchronize()
@@ -89,7 +150,9 @@ def main() -> None:
     args = parser.parse_args()
     batch = make_batch(args.batch, device=args.device)
     preset_precision = resolve_precision(cpu.precision, args.device)
-    rows = []
+    peak = {"fp32": matmul_rate(torch.float32, args.device, args.repeats),
+            "bf16": matmul_rate(torch.bfloat16, args.device, args.repeats)}
+    rows, profiled = [], None
     for agent, cls in (("ISCM", ISCMLoss), ("ICM", ICMLoss)):
         torch.manual_seed(0)
         modules = make_agent_modules(A, args.encoder, hidden=args.hidden)
@@ -97,7 +160,7 @@ def main() -> None:
         for m in (modules.encoder, modules.actor, modules.critic, curiosity):
             m.to(args.device)
         plain = ReferenceUpdate(modules.encoder.module, modules.actor.module, modules.critic.module, curiosity)
-        updates = {"plain PyTorch fp32": (plain, plain_batch(batch))}
+        updates = {"plain PyTorch fp32": (plain, plain_batch(batch), "fp32")}
         settings = {}  # (precision, radam) -> row; one row a setting (bf16 may resolve to fp32)
         for key, name in ((("fp32", "foreach"), "TorchRL fp32"),
                           ((preset_precision, "foreach"), f"{preset_precision}, foreach RAdam"),
@@ -105,21 +168,33 @@ def main() -> None:
             settings.setdefault(key, name)
         for (precision, radam), name in settings.items():
             ours = CuriosityDDPG(*copy.deepcopy((modules, curiosity)), precision=precision, radam=radam)
-            updates[name] = (ours, batch)
-        for update, data in updates.values():
+            updates[name] = (ours, batch, precision)
+        for update, data, _ in updates.values():
             for _ in range(WARMUP):
                 update(data)
+        flops = {name: update_flops(update, data) for name, (update, data, _) in updates.items()}
         rates = {name: [] for name in updates}
         for _ in range(args.repeats):
-            for name, (update, data) in updates.items():
+            for name, (update, data, _) in updates.items():
                 rates[name].append(_rate(update, data, args.updates))
         base = max(rates["plain PyTorch fp32"])
         for name, r in rates.items():
-            rows.append([f"{name}, {agent}+DDPG",
-                         f"{max(r):.2f}", f"{1000 / max(r):.0f}", f"{max(r) / base:.2f}x"])
+            gflops = flops[name] / 1e9 * max(r)
+            precision = updates[name][2]
+            rows.append([f"{name}, {agent}+DDPG", f"{max(r):.2f}", f"{1000 / max(r):.0f}",
+                         f"{flops[name] / 1e9:.1f}", f"{gflops:.0f}", f"{gflops / peak[precision]:.0%} of {precision}",
+                         f"{max(r) / base:.2f}x"])
+        if agent == "ISCM":
+            profiled = updates[list(settings.values())[-1]][:2]
     print_table(f"encoder {args.encoder}, hidden {args.hidden}, batch {args.batch}, device {args.device}, "
-                f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.updates} updates",
-                ["update", "updates/s", "ms/update", "vs plain fp32"], rows)
+                f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.updates} updates; "
+                f"matmul 2048x2048: fp32 {peak['fp32']:.0f} GFLOP/s, bf16 {peak['bf16']:.0f} GFLOP/s",
+                ["update", "updates/s", "ms/update", "GFLOP/update", "GFLOP/s", "of matmul rate", "vs plain fp32"],
+                rows)
+    print()
+    print_table(f"cpu preset ISCM+DDPG update ({preset_precision}, {cpu.radam} RAdam): the ten ATen kernels "
+                f"with the most self time, {args.updates} updates profiled",
+                ["kernel", "ms/update", "calls/update", "share of kernel time"], top_kernels(*profiled, args.updates))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,56 @@
+"""benchmarks/update.py at toy sizes: its FLOP count is torch's flop registry's, its rates and fractions
+are what its own columns say, and the profile names ATen kernels."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from update import FlopCount  # noqa: E402
+
+
+def test_flop_count_is_two_mnk_for_a_matrix_product_and_counts_backward():
+    a, b = torch.randn(64, 32, requires_grad=True), torch.randn(32, 16)
+    with FlopCount() as counter:
+        torch.mm(a, b)
+    assert counter.total == 2 * 64 * 32 * 16
+    with FlopCount() as counter:
+        torch.mm(a, b).sum().backward()  # the forward product and the gradient of a: 2 mnk each
+    assert counter.total == 2 * 2 * 64 * 32 * 16
+
+
+def _table(lines, first):
+    start = next(i for i, line in enumerate(lines) if line.startswith(first))
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in line.strip("|").split("|")])
+    return rows
+
+
+def test_update_benchmark_rows_read_back():
+    r = subprocess.run([sys.executable, "benchmarks/update.py", "--batch", "8", "--hidden", "32", "--updates", "1",
+                        "--repeats", "1"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = r.stdout.splitlines()
+    peak = {p: float(v) for p, v in re.findall(r"(fp32|bf16) (\d+) GFLOP/s", lines[0])}
+    assert set(peak) == {"fp32", "bf16"} and all(v > 0 for v in peak.values())
+    rows = _table(lines, "| update |")
+    assert len(rows) >= 6 and {row[0].split(", ")[-1] for row in rows} == {"ISCM+DDPG", "ICM+DDPG"}
+    for name, per_s, ms, gflop, gflops, fraction, _ in rows:
+        assert float(gflop) > 0
+        # (GFLOP/update is printed to 0.1, GFLOP/s to 1)
+        assert float(gflops) == pytest.approx(float(gflop) * float(per_s), abs=0.05 * float(per_s) + 0.5), name
+        share, precision = re.fullmatch(r"(\d+)% of (fp32|bf16)", fraction).groups()
+        assert int(share) == pytest.approx(100 * float(gflops) / peak[precision], abs=1 + 100 / peak[precision]), name
+    kernels = _table(lines, "| kernel |")
+    assert len(kernels) == 10 and all(k[0].startswith("aten::") for k in kernels)
+    assert sum(int(k[3].rstrip("%")) for k in kernels) <= 100 + len(kernels)  # rounded shares of one total
+
