@@ -1,7 +1,7 @@
 """Updates per second of the ISCM and ICM agents: the reference in plain PyTorch against ours.
 
 Usage: ``python benchmarks/update.py [--batch 128] [--updates 6] [--encoder lite] [--hidden 1024]
-[--repeats 3] [--device cpu]``; the defaults are the cpu preset's networks and batch.
+[--repeats 3] [--device cpu] [--matmul-size 2048]``; the defaults are the cpu preset's networks and batch.
 
 Rows per agent, all from one run, interleaved so that each sees the same machine state:
 
@@ -18,13 +18,14 @@ Rows per agent, all from one run, interleaved so that each sees the same machine
 Every update is first run past RAdam's first 5 steps (momentum SGD, not the steps of a run).
 
 Per row: updates per second, the update's FLOPs (convolutions and matrix products, forward and
-backward, counted by torch's ``FlopCounterMode``; the optimizer steps and elementwise work are not
-counted), its GFLOP/s, and that rate as a fraction of this machine's own matrix-product rate in the
-row's precision (a 2048 x 2048 ``torch.mm`` in fp32 and in bf16, measured in the same run, best of
+backward, counted with the formulas of torch's flop registry, those of ``FlopCounterMode``; the
+optimizer steps and elementwise work are not counted), its GFLOP/s, and that rate as a fraction of
+this machine's own matrix-product rate in the row's precision (a ``--matmul-size`` square
+``torch.mm``, 2048 by default, in each precision the rows use, measured in the same run, best of
 ``--repeats``); and the speed over the plain fp32 update. Targets: ``cpu preset`` at 60% or more of
 the matmul rate of its precision (issue 36); ``TorchRL fp32`` at 0.9x or more of plain fp32 (the
 composition costs under 10%). Then the profile of the cpu preset's ISCM update: its ten kernels
-(ATen operators) with the most time of their own, per update.
+(ATen operators) with the most time of their own on the CPU, per update.
 """
 
 from __future__ import annotations
@@ -35,10 +36,10 @@ import time
 
 import torch
 from omegaconf import OmegaConf
+from tensordict import TensorDict
 from torch.profiler import ProfilerActivity, profile
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import flop_registry
-from tensordict import TensorDict
 
 from iscm_torchrl.allocator import keep_freed_memory
 from iscm_torchrl.config_check import CONFIG_DIR
@@ -147,11 +148,12 @@ def main() -> None:
     parser.add_argument("--hidden", type=int, default=cpu.hidden)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--matmul-size", type=int, default=2048)
     args = parser.parse_args()
     batch = make_batch(args.batch, device=args.device)
     preset_precision = resolve_precision(cpu.precision, args.device)
-    peak = {"fp32": matmul_rate(torch.float32, args.device, args.repeats),
-            "bf16": matmul_rate(torch.bfloat16, args.device, args.repeats)}
+    peak = {name: matmul_rate(dtype, args.device, args.repeats, args.matmul_size)
+            for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)) if name in ("fp32", preset_precision)}
     rows, profiled = [], None
     for agent, cls in (("ISCM", ISCMLoss), ("ICM", ICMLoss)):
         torch.manual_seed(0)
@@ -185,15 +187,17 @@ def main() -> None:
                          f"{flops[name] / 1e9:.1f}", f"{gflops:.0f}", f"{gflops / peak[precision]:.0%} of {precision}",
                          f"{max(r) / base:.2f}x"])
         if agent == "ISCM":
-            profiled = updates[list(settings.values())[-1]][:2]
+            profiled = updates[settings[(preset_precision, cpu.radam)]][:2]
     print_table(f"encoder {args.encoder}, hidden {args.hidden}, batch {args.batch}, device {args.device}, "
                 f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.updates} updates; "
-                f"matmul 2048x2048: fp32 {peak['fp32']:.0f} GFLOP/s, bf16 {peak['bf16']:.0f} GFLOP/s",
+                f"matmul {args.matmul_size}x{args.matmul_size}: "
+                + ", ".join(f"{name} {rate:.0f} GFLOP/s" for name, rate in peak.items()),
                 ["update", "updates/s", "ms/update", "GFLOP/update", "GFLOP/s", "of matmul rate", "vs plain fp32"],
                 rows)
     print()
-    print_table(f"cpu preset ISCM+DDPG update ({preset_precision}, {cpu.radam} RAdam): the ten ATen kernels "
-                f"with the most self time, {args.updates} updates profiled",
+    print_table(f"cpu preset ISCM+DDPG update ({preset_precision}, {cpu.radam} RAdam), encoder {args.encoder}, "
+                f"hidden {args.hidden}, batch {args.batch}: the ten ATen kernels with the most CPU self time, "
+                f"{args.updates} updates profiled",
                 ["kernel", "ms/update", "calls/update", "share of kernel time"], top_kernels(*profiled, args.updates))
 
 

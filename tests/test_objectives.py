@@ -345,27 +345,28 @@ def test_critic_regression_min_regresses_the_minimum_alone():
     y = meta["target_value"].unsqueeze(-1)
     assert loss.item() == pytest.approx(F.mse_loss(q.amin(-1, keepdim=True), y).item(), rel=1e-5)
     assert loss.item() != pytest.approx((F.mse_loss(q[:, :1], y) + F.mse_loss(q[:, 1:], y)).item(), rel=1e-3)
-    with pytest.raises(ValueError, match="unknown regression 'max'; allowed: heads, min"):
+    with pytest.raises(ValueError, match="unknown critic_regression 'max'; allowed: heads, min"):
         agent(stage="finetune", curiosity=None, critic_regression="max")
 
 
-@pytest.mark.parametrize("curiosity", ["icm", None])
-def test_joint_update_steps_every_optimizer_on_the_losses_before_any_step(curiosity):
+@pytest.mark.parametrize("curiosity, encoder_loss", [("icm", None), ("iscm", None), ("icm", "critic"), (None, None),
+                                                    (None, "critic")])
+def test_joint_update_steps_every_optimizer_on_the_losses_before_any_step(curiosity, encoder_loss):
     """update_steps=joint (round 1's): each optimizer's step is the one its gradient of the summed losses,
-    all taken on the models before the update, gives; the reference's steps differ (later losses see the
-    stepped models)."""
+    all taken on the models before the update, gives (every optimizer: encoder, curiosity, critic, actor);
+    the reference's steps differ (later losses see the stepped models)."""
     stage = "pretrain" if curiosity else "finetune"
-    joint, manual = agent(stage, curiosity, update_steps="joint"), agent(stage, curiosity, update_steps="joint")
-    sequential = agent(stage, curiosity)
+    kw = dict(encoder_loss=encoder_loss) if encoder_loss else {}
+    joint, manual = (agent(stage, curiosity, update_steps="joint", **kw) for _ in range(2))
+    sequential = agent(stage, curiosity, **kw)
     batch = pixel_batch()
     torch.manual_seed(1)
     td = manual.encode(batch)
     losses = dict(manual.curiosity_losses(td)) if curiosity else {}
-    losses["value"], _ = manual.ddpg.loss_value(td)
-    losses["actor"], _ = manual.ddpg.loss_actor(td)
+    losses["loss_value"], _ = manual.ddpg.loss_value(td)
+    losses["loss_actor"], _ = manual.ddpg.loss_actor(td)
     params = [p for opt in manual.optimizers.values() for g in opt.param_groups for p in g["params"]]
-    total = sum(v for k, v in losses.items() if k.startswith("loss_") or k in ("value", "actor"))
-    grads = torch.autograd.grad(total, params, allow_unused=True)
+    grads = torch.autograd.grad(sum(v for k, v in losses.items() if k.startswith("loss_")), params, allow_unused=True)
     for p, g in zip(params, grads):
         p.grad = g
     for opt in manual.optimizers.values():
@@ -373,13 +374,27 @@ def test_joint_update_steps_every_optimizer_on_the_losses_before_any_step(curios
     for up in (joint, sequential):
         torch.manual_seed(1)
         up(batch)
-    for name in ("actor", "critic"):
-        ours, expect = _params(getattr(joint.modules, name)), _params(getattr(manual.modules, name))
+    assert set(joint.optimizers) == set(manual.optimizers) >= {"critic", "actor"}
+    assert ("encoder" in joint.optimizers) == (stage == "pretrain" or encoder_loss == "critic")
+    for name, opt in joint.optimizers.items():
+        ours, expect = opt.param_groups[0]["params"], manual.optimizers[name].param_groups[0]["params"]
         assert all(torch.equal(a, b) for a, b in zip(ours, expect)), name
     # (RAdam's first steps are lr times the gradient: the difference is small, but not zero)
     assert not all(torch.equal(a, b) for a, b in zip(_params(joint.modules.actor), _params(sequential.modules.actor)))
     with pytest.raises(ValueError, match="unknown update_steps 'both'; allowed: sequential, joint"):
         agent(update_steps="both")
+
+
+@pytest.mark.parametrize("encoder_loss", ["curiosity", "critic"])
+def test_actor_loss_reaches_the_actor_only(encoder_loss):
+    """The joint update sums the actor's loss with the others: its gradient must reach neither the critic
+    nor the encoder (DDPGLoss reads the critic's detached weights and the detached features)."""
+    up = agent(encoder_loss=encoder_loss)
+    td = up.encode(pixel_batch())
+    loss, _ = up.ddpg.loss_actor(td)
+    loss.backward()
+    assert all(p.grad is None for m in (up.modules.critic, up.encoder) for p in m.parameters())
+    assert all(p.grad is not None for p in up.modules.actor.parameters())
 
 
 def test_actor_loss_is_minus_the_mean_of_min_q():

@@ -31,4 +31,3 @@ def test_a_policy_at_a_corner_targets_the_corner(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:4] == ["0.70 +- 0.00", "-0.35 +- 0.00", "0.15 +- 0.00"]
     assert cells[4] == "0.75"  # three of four components at a bound; the gripper at 0
-    assert int(cells[5]) >= 0

@@ -204,18 +204,25 @@ def test_resume_before_any_checkpoint_starts_the_logs_over(tmp_path):
 
 
 def test_update_settings_reach_the_update(tmp_path):
-    """``preset.smoothing_std`` (0: round 1's deterministic actions), ``preset.update_steps=joint`` and
-    ``preset.critic_regression=min`` (round 1's) each fit another critic within the first 30 updates than
-    the reference's settings do, at the same seed (the first update's loss is the same in a joint one)."""
-    losses = {}
+    """At the same seed, against the reference's settings: ``preset.smoothing_std=0`` (round 1's
+    deterministic actions) fits another critic from the first update on; ``preset.update_steps=joint``
+    (round 1's) has the same first critic loss (nothing is stepped before it in either) and another one
+    later; ``preset.critic_regression=min`` (round 1's) another critic, its Q different from the first
+    logged updates on."""
+    logs = {}
     for setting in ("reference", "preset.smoothing_std=0", "preset.update_steps=joint", "preset.critic_regression=min"):
         run_dir = tmp_path / setting.replace("=", "_")
         r = train("agent=ddpg", "preset=smoke", "preset.finetune_frames=160", f"run_dir={run_dir}",
                   *([setting] if setting != "reference" else []))
         assert r.returncode == 0, r.stderr[-2000:]
-        losses[setting] = read_csv(run_dir / "logs" / "finetune_scratch" / "scalars" / "train" / "loss_value.csv")
-    reference = losses.pop("reference")
-    assert reference
-    for setting, logged in losses.items():
-        assert [f for f, _ in logged] == [f for f, _ in reference], setting
-        assert logged[-1][1] != pytest.approx(reference[-1][1], rel=1e-6), setting
+        scalars = run_dir / "logs" / "finetune_scratch" / "scalars" / "train"
+        logs[setting] = {name: read_csv(scalars / f"{name}.csv") for name in ("loss_value", "q_value")}
+    ref, smooth, joint, low = (logs[s] for s in ("reference", "preset.smoothing_std=0", "preset.update_steps=joint",
+                                                 "preset.critic_regression=min"))
+    assert len(ref["loss_value"]) > 1
+    for logged in (smooth, joint, low):
+        assert [f for f, _ in logged["loss_value"]] == [f for f, _ in ref["loss_value"]]
+    assert smooth["loss_value"][0][1] != pytest.approx(ref["loss_value"][0][1], rel=1e-6)
+    assert joint["loss_value"][0][1] == ref["loss_value"][0][1]
+    assert joint["loss_value"][-1][1] != pytest.approx(ref["loss_value"][-1][1], rel=1e-6)
+    assert low["q_value"][-1][1] != pytest.approx(ref["q_value"][-1][1], rel=1e-6)

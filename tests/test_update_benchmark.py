@@ -12,7 +12,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from update import FlopCount  # noqa: E402
+from update import FlopCount
 
 
 def test_flop_count_is_two_mnk_for_a_matrix_product_and_counts_backward():
@@ -37,11 +37,11 @@ def _table(lines, first):
 
 def test_update_benchmark_rows_read_back():
     r = subprocess.run([sys.executable, "benchmarks/update.py", "--batch", "8", "--hidden", "32", "--updates", "1",
-                        "--repeats", "1"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+                        "--repeats", "1", "--matmul-size", "512"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     lines = r.stdout.splitlines()
     peak = {p: float(v) for p, v in re.findall(r"(fp32|bf16) (\d+) GFLOP/s", lines[0])}
-    assert set(peak) == {"fp32", "bf16"} and all(v > 0 for v in peak.values())
+    assert "fp32" in peak and set(peak) <= {"fp32", "bf16"} and all(v > 0 for v in peak.values())
     rows = _table(lines, "| update |")
     assert len(rows) >= 6 and {row[0].split(", ")[-1] for row in rows} == {"ISCM+DDPG", "ICM+DDPG"}
     for name, per_s, ms, gflop, gflops, fraction, _ in rows:

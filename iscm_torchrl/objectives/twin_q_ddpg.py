@@ -6,8 +6,9 @@ one value per sample, so the critic writes the minimum at ``state_action_value``
 actor loss and its value estimator read: the target is the minimum of the target critic's heads)
 and both heads at ``state_action_value_heads``; this subclass changes only the regression, to the
 sum over the heads (``regression="heads"``, the reference's), or keeps DDPGLoss's own regression of
-the minimum (``regression="min"``, our round 1's: only the lower head gets a gradient). ``grad_keys`` names inputs whose graph the critic loss keeps (DDPGLoss detaches
-every input): ``["features"]`` lets the critic train the encoder, as URLB's DDPG does.
+the minimum (``regression="min"``, our round 1's: only the lower head gets a gradient).
+``grad_keys`` names inputs whose graph the critic loss keeps (DDPGLoss detaches every input):
+``["features"]`` lets the critic train the encoder, as URLB's DDPG does.
 
 Example::
 
@@ -44,7 +45,8 @@ REGRESSIONS = ("heads", "min")
 
 
 class TwinQDDPGLoss(DDPGLoss):
-    """``DDPGLoss`` whose value loss is the sum of both Q heads' losses to the clipped double-Q target.
+    """``DDPGLoss`` whose value loss is the sum of both Q heads' losses to the clipped double-Q target
+    (or the loss of their minimum alone, ``regression="min"``).
 
     Args:
         actor_network, value_network: as ``DDPGLoss``; the value network writes

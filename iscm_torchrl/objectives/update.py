@@ -50,7 +50,7 @@ from iscm_torchrl.networks import AgentModules, RandomShift, SmoothingNoise
 from .icm import ICMLoss
 from .iscm import sound_label
 from .radam import FusedRAdam
-from .twin_q_ddpg import TwinQDDPGLoss
+from .twin_q_ddpg import REGRESSIONS, TwinQDDPGLoss
 
 __all__ = ["CuriosityDDPG", "STAGES", "ENCODER_LOSSES", "PRECISIONS", "RADAM_STEPS", "SATURATION", "UPDATE_STEPS"]
 
@@ -60,6 +60,11 @@ PRECISIONS = ("fp32", "bf16")
 RADAM_STEPS = {"fused": FusedRAdam, "foreach": functools.partial(torch.optim.RAdam, foreach=True)}
 UPDATE_STEPS = ("sequential", "joint")
 SATURATION = 0.95  # an action component within 0.05 of a bound counts as saturated
+
+
+def _loss_sum(out: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The sum of ``out``'s ``loss_*`` entries (the losses' names, as TorchRL's LossModules write them)."""
+    return sum(v for k, v in out.items() if k.startswith("loss_"))
 
 
 class CuriosityDDPG(nn.Module):
@@ -109,6 +114,8 @@ class CuriosityDDPG(nn.Module):
             raise ValueError(f"unknown radam step {radam!r}; allowed: {', '.join(RADAM_STEPS)}")
         if update_steps not in UPDATE_STEPS:
             raise ValueError(f"unknown update_steps {update_steps!r}; allowed: {', '.join(UPDATE_STEPS)}")
+        if critic_regression not in REGRESSIONS:
+            raise ValueError(f"unknown critic_regression {critic_regression!r}; allowed: {', '.join(REGRESSIONS)}")
         self.stage, self.encoder_loss, self.precision = stage, encoder_loss, precision
         self.joint = update_steps == "joint"
         self.modules = modules
@@ -169,7 +176,7 @@ class CuriosityDDPG(nn.Module):
             if self.joint:  # the reward this pass wrote, of the models before the update
                 reward = td.get(self.curiosity.tensor_keys.intrinsic_reward)
             else:
-                self._step(sum(v for k, v in out.items() if k.startswith("loss_")), "encoder", "curiosity")
+                self._step(_loss_sum(out), "encoder", "curiosity")
                 with self._autocast():
                     reward = self.curiosity.intrinsic_reward(td)  # with the stepped models, as the reference
             out["intrinsic_reward"] = reward.mean()
@@ -181,7 +188,7 @@ class CuriosityDDPG(nn.Module):
         with self._autocast():
             out["loss_actor"], _ = self.ddpg.loss_actor(td)
         if self.joint:
-            self._step(sum(v for k, v in out.items() if k.startswith("loss_")), *self.optimizers)
+            self._step(_loss_sum(out), *self.optimizers)
         else:
             self._step(out["loss_actor"], "actor")
         self.target_updater.step()
