@@ -15,6 +15,10 @@ Rows per agent, all from one run, interleaved so that each sees the same machine
 - ``cpu preset``: the trainer's settings (``preset.precision``, bf16 autocast where the CPU has it,
   and ``preset.radam``, the fused RAdam step).
 
+The same rows for a fine-tuning update (DDPG on the frozen encoder, the reference's plain update
+as its baseline), and one more: the cpu preset with its frozen encoder compiled
+(``preset.compile_frozen_encoder``).
+
 Every update is first run past RAdam's first 5 steps (momentum SGD, not the steps of a run).
 
 Per row: updates per second, the update's FLOPs (convolutions and matrix products, forward and
@@ -155,26 +159,37 @@ def main() -> None:
     peak = {name: matmul_rate(dtype, args.device, args.repeats, args.matmul_size)
             for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)) if name in ("fp32", preset_precision)}
     rows, profiled = [], None
-    for agent, cls in (("ISCM", ISCMLoss), ("ICM", ICMLoss)):
+    for agent, cls in (("ISCM", ISCMLoss), ("ICM", ICMLoss), ("fine-tuning", None)):
         torch.manual_seed(0)
         modules = make_agent_modules(A, args.encoder, hidden=args.hidden)
-        curiosity = cls(modules.feature_dim, A, hidden=args.hidden)
+        curiosity = cls(modules.feature_dim, A, hidden=args.hidden) if cls is not None else None
         for m in (modules.encoder, modules.actor, modules.critic, curiosity):
-            m.to(args.device)
-        plain = ReferenceUpdate(modules.encoder.module, modules.actor.module, modules.critic.module, curiosity)
+            if m is not None:
+                m.to(args.device)
+        plain = ReferenceUpdate(modules.encoder.module, modules.actor.module, modules.critic.module, curiosity,
+                                encoder_trains=curiosity is not None)
         updates = {"plain PyTorch fp32": (plain, plain_batch(batch), "fp32")}
-        settings = {}  # (precision, radam) -> row; one row a setting (bf16 may resolve to fp32)
-        for key, name in ((("fp32", "foreach"), "TorchRL fp32"),
-                          ((preset_precision, "foreach"), f"{preset_precision}, foreach RAdam"),
-                          ((preset_precision, cpu.radam), f"cpu preset ({preset_precision}, {cpu.radam} RAdam)")):
+        preset = (preset_precision, cpu.radam, False)
+        settings = {}  # (precision, radam, compiled) -> row; one row a setting (bf16 may resolve to fp32)
+        for key, name in ((("fp32", "foreach", False), "TorchRL fp32"),
+                          ((preset_precision, "foreach", False), f"{preset_precision}, foreach RAdam"),
+                          (preset, f"cpu preset ({preset_precision}, {cpu.radam} RAdam)")):
             settings.setdefault(key, name)
-        for (precision, radam), name in settings.items():
-            ours = CuriosityDDPG(*copy.deepcopy((modules, curiosity)), precision=precision, radam=radam)
+        if curiosity is None:  # the encoder is frozen: the preset compiles it
+            settings[(preset_precision, cpu.radam, True)] = "cpu preset, frozen encoder compiled"
+        stage = "pretrain" if curiosity is not None else "finetune"
+        for (precision, radam, compiled), name in settings.items():
+            ours = CuriosityDDPG(*copy.deepcopy((modules, curiosity)), stage=stage, precision=precision, radam=radam,
+                                 compile_frozen_encoder=compiled)
             updates[name] = (ours, batch, precision)
         for update, data, _ in updates.values():
             for _ in range(WARMUP):
                 update(data)
-        flops = {name: update_flops(update, data) for name, (update, data, _) in updates.items()}
+        eager = {key[:2]: name for key, name in settings.items() if not key[2]}
+        flops = {"plain PyTorch fp32": update_flops(plain, plain_batch(batch))}
+        for (precision, radam, compiled), name in settings.items():
+            # the compiled encoder computes what the eager one does (a dispatch mode cannot count inside it)
+            flops[name] = update_flops(*updates[eager[(precision, radam)] if compiled else name][:2])
         rates = {name: [] for name in updates}
         for _ in range(args.repeats):
             for name, (update, data, _) in updates.items():
@@ -183,11 +198,11 @@ def main() -> None:
         for name, r in rates.items():
             gflops = flops[name] / 1e9 * max(r)
             precision = updates[name][2]
-            rows.append([f"{name}, {agent}+DDPG", f"{max(r):.2f}", f"{1000 / max(r):.0f}",
+            rows.append([f"{name}, {agent if curiosity is None else agent + '+DDPG'}", f"{max(r):.2f}", f"{1000 / max(r):.0f}",
                          f"{flops[name] / 1e9:.1f}", f"{gflops:.0f}", f"{gflops / peak[precision]:.0%} of {precision}",
                          f"{max(r) / base:.2f}x"])
         if agent == "ISCM":
-            profiled = updates[settings[(preset_precision, cpu.radam)]][:2]
+            profiled = updates[settings[preset]][:2]
     print_table(f"encoder {args.encoder}, hidden {args.hidden}, batch {args.batch}, device {args.device}, "
                 f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.updates} updates; "
                 f"matmul {args.matmul_size}x{args.matmul_size}: "

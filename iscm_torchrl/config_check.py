@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import functools
 import importlib.util
+import os
 import re
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -204,6 +206,15 @@ def check_config(cfg: DictConfig) -> None:
                           f"got {cfg.preset.smoothing_std!r}")
     if not cfg.preset.lr > 0:
         raise ConfigError(f"preset.lr must be positive, got {cfg.preset.lr!r}")
+    # inductor writes C++ for the CPU: without a compiler the first fine-tuning update would fail
+    if cfg.preset.compile_frozen_encoder and cfg.env.device in (None, "cpu") and not _cxx_compiler():
+        raise ConfigError("preset.compile_frozen_encoder=true needs a C++ compiler for torch.compile on the CPU "
+                          "(g++ or clang++; or set CXX): install one or set preset.compile_frozen_encoder=false")
+
+
+def _cxx_compiler() -> str | None:
+    """The C++ compiler inductor would use: ``$CXX``, else the first of g++, c++, clang++ on the PATH."""
+    return os.environ.get("CXX") or next(filter(None, map(shutil.which, ("g++", "c++", "clang++"))), None)
 
 
 # The agent keys each kind of curiosity reads, with the range each must be in (the schema has them

@@ -209,7 +209,8 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
                             encoder_loss=encoder_loss, gamma=p.gamma, tau=p.tau, lr=p.lr,
                             smoothing_std=p.smoothing_std, target_critic=target_critic,
                             precision=resolve_precision(p.precision, device), radam=p.radam,
-                            update_steps=p.update_steps, critic_regression=p.critic_regression, seed=seed)
+                            update_steps=p.update_steps, critic_regression=p.critic_regression,
+                            compile_frozen_encoder=p.compile_frozen_encoder, seed=seed)
     policy = build_policy(modules)
     if not (cfg.resume and ckpt_path.exists()):  # a fresh start: no transitions of an earlier start
         shutil.rmtree(checkpoint.replay_dir(ckpt_path), ignore_errors=True)

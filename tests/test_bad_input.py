@@ -1,6 +1,7 @@
 """Bad input to every command: one line naming what is wrong (and what is allowed), exit code 2, no
 traceback, and nothing created, run from a scratch working directory."""
 
+import os
 import subprocess
 import sys
 
@@ -158,3 +159,15 @@ def test_eval_of_a_ddpg_run_rebuilt_from_its_export_says_fine_tuned_networks_are
     assert "finetune_scratch_final.pt does not exist, though the run lists its stage as finished" in line
     assert "fine-tuned ones are not exported" in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["export"], "something was restored"
+
+
+def test_compiling_without_a_cxx_compiler_is_refused_and_nothing_created(tmp_path):
+    """preset.compile_frozen_encoder=true on the CPU needs a C++ compiler (inductor writes C++): without one
+    on the PATH (and no CXX) the command says so before it starts."""
+    env = {k: v for k, v in os.environ.items() if k != "CXX"} | {"PATH": str(tmp_path / "empty")}
+    r = subprocess.run([PY, "-m", "iscm_torchrl.train", "preset=smoke", "preset.compile_frozen_encoder=true"],
+                       capture_output=True, text=True, timeout=180, cwd=tmp_path, env=env)
+    assert r.returncode == 2, (r.returncode, r.stderr[-1500:])
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARNING" not in ln]
+    assert len(lines) == 1 and "preset.compile_frozen_encoder=true needs a C++ compiler" in lines[0], r.stderr[-1500:]
+    assert list(tmp_path.iterdir()) == []

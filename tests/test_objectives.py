@@ -437,3 +437,21 @@ def test_diagnostics_reward_by_sound_and_action_saturation():
     # pixel_batch has sound in samples 0 and 2: the weighted mean of the two parts is the mean
     assert ((2 * out["intrinsic_reward_sound"] + 4 * out["intrinsic_reward_silent"]) / 6).item() == pytest.approx(
         out["intrinsic_reward"].item(), rel=1e-5)
+
+
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_compiled_frozen_encoder_gives_the_eager_updates(precision):
+    """compile_frozen_encoder (fine-tuning's frozen encoder through inductor, weights frozen): the same
+    features to float rounding (fp32: oneDNN's packed convolutions round differently; bf16: the same bits
+    here), so the same parameters after two updates; the state dict keeps its keys."""
+    eager = agent(stage="finetune", curiosity=None, precision=precision)
+    compiled = agent(stage="finetune", curiosity=None, precision=precision, compile_frozen_encoder=True)
+    assert compiled.state_dict().keys() == eager.state_dict().keys()
+    assert compiled._compiled_encoder is not None and eager._compiled_encoder is None
+    features = [up.encode(pixel_batch())["next", "features"].float() for up in (eager, compiled)]
+    torch.testing.assert_close(features[1], features[0], rtol=1e-5, atol=1e-6)
+    for seed in range(2):
+        for up in (eager, compiled):
+            up(pixel_batch(seed=seed))
+    for a, b in zip(_params(eager), _params(compiled)):
+        torch.testing.assert_close(b, a, rtol=1e-5, atol=1e-6)

@@ -43,7 +43,8 @@ def test_update_benchmark_rows_read_back():
     peak = {p: float(v) for p, v in re.findall(r"(fp32|bf16) (\d+) GFLOP/s", lines[0])}
     assert "fp32" in peak and set(peak) <= {"fp32", "bf16"} and all(v > 0 for v in peak.values())
     rows = _table(lines, "| update |")
-    assert len(rows) >= 6 and {row[0].split(", ")[-1] for row in rows} == {"ISCM+DDPG", "ICM+DDPG"}
+    assert len(rows) >= 10 and {row[0].split(", ")[-1] for row in rows} == {"ISCM+DDPG", "ICM+DDPG", "fine-tuning"}
+    assert any(row[0].startswith("cpu preset, frozen encoder compiled") for row in rows)
     for name, per_s, ms, gflop, gflops, fraction, _ in rows:
         assert float(gflop) > 0
         # (GFLOP/update is printed to 0.1, GFLOP/s to 1)

@@ -100,9 +100,10 @@ class PresetConfig:
     checkpoint_every: int = MISSING
     precision: Precision = MISSING
     radam: RAdamStep = MISSING
-    # defaults: configs written before 2026-12-21 have neither
+    # defaults: configs written before 2026-12-21 have none of these
     update_steps: UpdateSteps = UpdateSteps.sequential
     critic_regression: CriticRegression = CriticRegression.heads
+    compile_frozen_encoder: bool = False
 
 
 @dataclass

@@ -29,6 +29,11 @@ fine-tuning's default, DDPG from scratch of the reference included). The actor n
 
 ``precision="bf16"`` runs the forward passes under ``torch.autocast`` (bfloat16 matrix products and
 convolutions where the CPU has them); weights, optimizer state, targets, rewards and losses stay fp32.
+``compile_frozen_encoder=True`` runs a frozen encoder (``encoder_loss="none"``: fine-tuning) through
+``torch.compile`` with inductor's freezing: its weights folded in as constants, each convolution fused
+with its ReLU (a fine-tuning update 8% faster on the CPU; the same features to float rounding, in bf16
+the same bits here; about 15 s compiling at the first update). The encoder must not change after that
+first update.
 ``radam="fused"`` takes RAdam's rectified steps through PyTorch's fused Adam kernel
 (:class:`~iscm_torchrl.objectives.radam.FusedRAdam`, the same step to float rounding);
 ``"foreach"`` is ``torch.optim.RAdam``'s own multi-tensor step.
@@ -88,6 +93,7 @@ class CuriosityDDPG(nn.Module):
         radam: ``"fused"`` or ``"foreach"``: how the RAdam optimizers step (see the module docstring).
         update_steps: ``"sequential"`` or ``"joint"`` (see the module docstring).
         critic_regression: ``"heads"`` or ``"min"`` (see the module docstring).
+        compile_frozen_encoder: compile a frozen encoder for the update's passes (see the module docstring).
         seed: seed of the update's generator (the shifts and the smoothing noise; checkpointed).
     """
 
@@ -95,7 +101,8 @@ class CuriosityDDPG(nn.Module):
                  encoder_loss: str | None = None, gamma: float = 0.99, tau: float = 0.01, lr: float = 1e-4,
                  augment: bool = True, smoothing_std: float = 0.2, smoothing_clip: float = 0.3,
                  target_critic: TensorDictModule | None = None, precision: str = "fp32", radam: str = "fused",
-                 update_steps: str = "sequential", critic_regression: str = "heads", seed: int = 0):
+                 update_steps: str = "sequential", critic_regression: str = "heads",
+                 compile_frozen_encoder: bool = False, seed: int = 0):
         super().__init__()
         if stage not in STAGES:
             raise ValueError(f"unknown stage {stage!r}; allowed: {', '.join(STAGES)}")
@@ -138,6 +145,10 @@ class CuriosityDDPG(nn.Module):
         self.optimizers = {name: RADAM_STEPS[radam](params, lr=lr) for name, m in groups.items()
                            if m is not None and (params := [p for p in m.parameters() if p.requires_grad])}
         self.shift = RandomShift(4) if augment else None
+        # a compiled bound method, not a submodule: the state dict stays the encoder's own
+        self._compiled_encoder = None
+        if compile_frozen_encoder and encoder_loss == "none":
+            self._compiled_encoder = torch.compile(self.encoder.module.forward, options={"freezing": True})
 
     def _autocast(self):
         if self.precision == "bf16":
@@ -159,7 +170,7 @@ class CuriosityDDPG(nn.Module):
         for key in ("pixels", ("next", "pixels")):
             if self.shift is not None:
                 td.set(key, self.shift(td.get(key), self.generator))
-        encoder = self.encoder.module
+        encoder = self._compiled_encoder or self.encoder.module
         with self._autocast():
             with torch.no_grad():
                 td.set(("next", "features"), encoder(td.get(("next", "pixels"))))
