@@ -25,9 +25,11 @@ def test_random_actions_benchmark_prints_impacts_and_speeds_within_the_limits():
 
 def test_pretrain_exploration_rows_are_the_notes_rows():
     """benchmarks/pretrain_exploration.py on the committed runs prints the rows that
-    docs/results_notes.md's table on the fixed arm holds (so the table is what the logs say)."""
+    docs/results_notes.md's tables on the fixed arm hold (so the tables are what the logs say)."""
     notes = (ROOT / "docs" / "results_notes.md").read_text()
-    for root, label in (("results/study", "before"), ("results/arm_explore", "after")):
+    # the remedies' runs: results/arm_remedies/<the override>/<agent>/seed<k>, labelled by the override
+    remedies = [(str(d.relative_to(ROOT)), d.name) for d in sorted((ROOT / "results" / "arm_remedies").glob("*"))]
+    for root, label in (("results/study", "before"), ("results/arm_explore", "after"), *remedies):
         r = subprocess.run([sys.executable, "benchmarks/pretrain_exploration.py", root, label], cwd=ROOT,
                            capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr[-2000:]
