@@ -31,7 +31,7 @@ fine-tuning's default, DDPG from scratch of the reference included). The actor n
 convolutions where the CPU has them); weights, optimizer state, targets, rewards and losses stay fp32.
 ``compile_frozen_encoder=True`` runs a frozen encoder (``encoder_loss="none"``: fine-tuning) through
 ``torch.compile`` with inductor's freezing: its weights folded in as constants, each convolution fused
-with its ReLU (a fine-tuning update 8% faster on the CPU; the same features to float rounding, in bf16
+with its ReLU (a fine-tuning update 4-8% faster on the CPU; the same features to float rounding, in bf16
 the same bits here; about 15 s compiling at the first update). The encoder must not change after that
 first update.
 ``radam="fused"`` takes RAdam's rectified steps through PyTorch's fused Adam kernel
