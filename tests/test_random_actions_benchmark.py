@@ -35,3 +35,20 @@ def test_pretrain_exploration_rows_are_the_notes_rows():
         assert r.returncode == 0, r.stderr[-2000:]
         rows = r.stdout.strip().splitlines()
         assert rows and all(row in notes.splitlines() for row in rows), rows
+
+
+def test_actor_saturation_benchmark_rows_read_back():
+    """benchmarks/actor_saturation.py, shortened: one row an optimizer, the agreement a fraction of at
+    least one half (the majority sign), the first updates' outputs small, no saturation in 3 updates."""
+    r = subprocess.run([sys.executable, "benchmarks/actor_saturation.py", "--updates", "3"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in r.stdout.splitlines()
+            if line.startswith(("| RAdam", "| Adam"))]
+    assert [(row[0], row[1]) for row in rows] == [("RAdam", "0.0001"), ("Adam", "0.0001"), ("RAdam", "0.001"),
+                                                   ("RAdam", "1e-05")]
+    for row in rows:
+        assert 0.5 <= float(row[2]) <= 1.0 and 0.0 < float(row[3]) < 0.5
+        assert row[4:6] == ["-", "-"] and float(row[6]) >= 0 and row[7] == "> 3"
+    assert float(rows[1][6]) > float(rows[0][6])  # Adam's first steps are lr-sized, RAdam's far smaller
+    assert len({row[2] for row in rows}) == 1  # the same first batch and critic for every optimizer
