@@ -54,7 +54,17 @@ ensure_vulkan() {
   say "Mesa llvmpipe Vulkan driver $v installed"
 }
 
-# --- 2. Python: a venv at .venv with a CPU build of torch where one lies on this machine.
+# --- 2. A C++ compiler: torch.compile writes C++ on the CPU (the cpu preset compiles fine-tuning's
+# frozen encoder, preset.compile_frozen_encoder).
+ensure_cxx() {
+  if [ -n "${CXX:-}" ] || command -v g++ >/dev/null || command -v c++ >/dev/null || command -v clang++ >/dev/null; then return; fi
+  command -v apt-get >/dev/null || die "no C++ compiler and no apt-get: install g++ (torch.compile needs it), or train with preset.compile_frozen_encoder=false"
+  as_root apt-get update -qq && DEBIAN_FRONTEND=noninteractive as_root apt-get install -y -qq g++ >/dev/null \
+    || die "could not install g++ with apt-get (not root, no sudo?): install it, or train with preset.compile_frozen_encoder=false"
+  say "g++ installed"
+}
+
+# --- 3. Python: a venv at .venv with a CPU build of torch where one lies on this machine.
 ensure_venv() {
   local py=${PYTHON:-python3}
   command -v "$py" >/dev/null || die "python3 not found: install python3 (>= 3.10) with venv"
@@ -74,5 +84,6 @@ ensure_venv() {
 }
 
 ensure_vulkan
+ensure_cxx
 ensure_venv
 say "ready: .venv/bin/python"
