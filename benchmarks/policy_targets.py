@@ -3,8 +3,8 @@
 Usage: ``python benchmarks/policy_targets.py RUN [RUN ...] [--seed 0]`` where each ``RUN`` is a run
 directory with ``config.yaml`` and ``checkpoints/pretrain_final.pt``. One deterministic episode of the
 run's pre-training task (reset with ``--seed``, no acting noise); each action's arm part is the
-``pd_ee_pos`` target in the robot's base frame (m), ``low + (a + 1) / 2 * (high - low)`` over
-``OpenManipulatorP.ee_workspace``. Prints one markdown row a run: the targets' mean and standard
+``pd_ee_pos`` target in the robot's base frame (m), mapped onto ``OpenManipulatorP.ee_workspace`` as
+the controller maps it (ManiSkill's ``clip_and_scale_action``). Prints one markdown row a run: the targets' mean and standard
 deviation per axis (x forward, y lateral, z height), the fraction of action components (gripper
 included, as the trainer's ``action_saturation``) within 0.05 of a bound, and the episode's impacts
 ((step, cube) pairs with an impact, as the study counts them).
@@ -18,6 +18,8 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+from mani_skill.utils.gym_utils import clip_and_scale_action
 
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.objectives.update import SATURATION
@@ -45,8 +47,7 @@ def targets(run: Path, seed: int) -> tuple[torch.Tensor, torch.Tensor, int]:
             td = step_mdp(td)
     env.close()
     a = torch.stack(actions)
-    low, high = (torch.tensor(v) for v in OpenManipulatorP.ee_workspace)
-    return a, low + (a[:, :3] + 1) / 2 * (high - low), impacts
+    return a, clip_and_scale_action(a[:, :3], *(torch.tensor(v) for v in OpenManipulatorP.ee_workspace)), impacts
 
 
 def main() -> None:

@@ -159,7 +159,7 @@ def main() -> None:
     peak = {name: matmul_rate(dtype, args.device, args.repeats, args.matmul_size)
             for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)) if name in ("fp32", preset_precision)}
     rows, profiled = [], None
-    for agent, cls in (("ISCM", ISCMLoss), ("ICM", ICMLoss), ("fine-tuning", None)):
+    for agent, cls in (("ISCM+DDPG", ISCMLoss), ("ICM+DDPG", ICMLoss), ("fine-tuning", None)):
         torch.manual_seed(0)
         modules = make_agent_modules(A, args.encoder, hidden=args.hidden)
         curiosity = cls(modules.feature_dim, A, hidden=args.hidden) if cls is not None else None
@@ -198,10 +198,10 @@ def main() -> None:
         for name, r in rates.items():
             gflops = flops[name] / 1e9 * max(r)
             precision = updates[name][2]
-            rows.append([f"{name}, {agent if curiosity is None else agent + '+DDPG'}", f"{max(r):.2f}", f"{1000 / max(r):.0f}",
+            rows.append([f"{name}, {agent}", f"{max(r):.2f}", f"{1000 / max(r):.0f}",
                          f"{flops[name] / 1e9:.1f}", f"{gflops:.0f}", f"{gflops / peak[precision]:.0%} of {precision}",
                          f"{max(r) / base:.2f}x"])
-        if agent == "ISCM":
+        if cls is ISCMLoss:
             profiled = updates[settings[preset]][:2]
     print_table(f"encoder {args.encoder}, hidden {args.hidden}, batch {args.batch}, device {args.device}, "
                 f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.updates} updates; "
