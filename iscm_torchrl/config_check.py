@@ -197,6 +197,9 @@ def check_config(cfg: DictConfig) -> None:
         raise ConfigError(f"env.num_envs={cfg.env.num_envs} needs ManiSkill's GPU simulator and CUDA, which this "
                           "machine lacks; use env.num_envs=1")
     _check_agent(cfg.agent)
+    inits = [str(init) for init in cfg.preset.finetune_inits]
+    if not inits or len(set(inits)) < len(inits):
+        raise ConfigError(f"preset.finetune_inits must list full, pr or both, each once, got {inits!r}")
     if not 0.0 < cfg.preset.gamma <= 1.0:
         raise ConfigError(f"preset.gamma must be in (0, 1], got {cfg.preset.gamma!r}")
     if not 0.0 < cfg.preset.tau <= 1.0:

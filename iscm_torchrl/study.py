@@ -12,7 +12,9 @@ committed stage by stage goes on from a fresh clone.
 The seven variants of the paper (Table I, Figs. 3 and 4) come from four trainer runs a seed:
 ``ddpg`` fine-tunes from scratch with its random encoder frozen (the reference), ``ddpg_enc``
 (not one of the paper's) with the encoder trained by the critic (URLB's DDPG), and each curiosity
-agent pre-trains once and fine-tunes twice, ``init=full`` and ``init=pr`` (:data:`VARIANTS`).
+agent pre-trains once and fine-tunes twice, ``init=full`` and ``init=pr`` (:data:`VARIANTS`). The
+control ``icm_random`` (``agents=[...,icm_random]``) pre-trains ICM's losses on uniform random
+actions and fine-tunes from its encoder alone.
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ VARIANTS: dict[str, tuple[str, str]] = {
 AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",),
                 "icm": ("pretrain", "finetune_full", "finetune_pr"),
                 "iscm": ("pretrain", "finetune_full", "finetune_pr"),
-                "iscm_reg": ("pretrain", "finetune_full", "finetune_pr")}
+                "iscm_reg": ("pretrain", "finetune_full", "finetune_pr"),
+                "icm_random": ("pretrain", "finetune_pr")}  # the control: its policy never acted
 
 
 def run_dir(root: str | Path, preset: str, agent: str, seed: int | str) -> Path:
@@ -67,6 +70,7 @@ def train_command(cfg: DictConfig) -> list[str]:
     seeds = ",".join(str(s) for s in range(int(cfg.seeds)))
     command = [sys.executable, "-m", "iscm_torchrl.train", "-m", f"seed={seeds}", f"agent={','.join(cfg.agents)}",
                f"preset={cfg.preset.name}", f"task={cfg.task.name}", f"finetune_task={cfg.finetune_task}",
+               "preset.finetune_inits=[full,pr]",  # every variant (the cpu preset's main job runs pr alone)
                "resume=true", f"progress={str(bool(cfg.progress)).lower()}",
                f"run_dir='{run_dir(cfg.root, cfg.preset.name, '${agent.name}', '${seed}')}'",
                f"export_dir='{run_dir(cfg.results, cfg.preset.name, '${agent.name}', '${seed}')}'",

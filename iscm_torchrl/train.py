@@ -174,6 +174,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     """Pre-train or fine-tune one model; returns its summary. Resumes from its checkpoint."""
     from tensordict.nn import TensorDictModule, TensorDictSequential
     from torchrl.collectors import Collector, MultiSyncCollector
+    from torchrl.envs.utils import RandomPolicy
     from tqdm import tqdm
 
     from iscm_torchrl.exploration import EpisodeStats
@@ -253,11 +254,14 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
     remaining = total - counters["frames"]
     eval_env = build_env(cfg, task, sound=False, seed=seed + 500)
     if remaining > 0:
-        init_random, acting, action_replay = int(p.init_random_frames), policy, None
+        init_random, action_replay = int(p.init_random_frames), None
+        # the control agent=icm_random: uniform random actions every frame (the collector's own random
+        # policy draws the seed frames the same way), the updates as usual
+        acting = RandomPolicy(env.action_spec) if pretrain and cfg.agent.acting == "random" else policy
         if replay is not None:  # the collector runs the stage from its first frame again
             replay_eval_resets(eval_env, len(counters["evals"]), int(p.eval_episodes))
             action_replay = ActionReplay()
-            acting = TensorDictSequential(policy, TensorDictModule(action_replay, in_keys=["action"],
+            acting = TensorDictSequential(acting, TensorDictModule(action_replay, in_keys=["action"],
                                                                    out_keys=["action"]))
             kwargs = dict(total_frames=total, init_random_frames=init_random)
         else:  # a fresh start, or a resume that can't replay: new episodes, the seed moved on
@@ -395,8 +399,10 @@ def stages_for(cfg: DictConfig) -> list[str]:
         return []
     if cfg.agent.curiosity == "none":
         return [] if cfg.stage == "pretrain" else ["finetune_scratch"]
-    if cfg.stage == "all":
-        return ["pretrain", "finetune_full", "finetune_pr"]
+    if cfg.stage == "all":  # the fine-tunings in the trainer's order, whatever the preset lists' order
+        # a policy that never acted (acting=random) is not fine-tuned as a whole: its encoder is the result
+        inits = ("pr",) if cfg.agent.acting == "random" else ("full", "pr")
+        return ["pretrain"] + [f"finetune_{init}" for init in inits if init in cfg.preset.finetune_inits]
     if cfg.stage == "pretrain":
         return ["pretrain"]
     return [f"finetune_{cfg.init}"]

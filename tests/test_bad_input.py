@@ -26,6 +26,8 @@ CASES = [
      "preset.update_steps: Invalid value 'both', expected one of [sequential, joint]"),
     ("train", ["preset.critic_regression=max"],
      "preset.critic_regression: Invalid value 'max', expected one of [heads, min]"),
+    ("train", ["preset.finetune_inits=[pr,pr]"], "preset.finetune_inits must list full, pr or both, each once, got"),
+    ("train", ["preset.finetune_inits=[scratch]"], "preset.finetune_inits[0]: Invalid value 'scratch', expected one"),
     ("train", ["preset.smoothing_std=-0.1"], "preset.smoothing_std must be >= 0 (0: deterministic actions), got -0.1"),
     ("train", ["resume=maybe"], "resume: Value 'maybe' is not a valid bool"),
     ("train", ["agent.alpha=abc"], "agent.alpha: Value 'abc' of type 'str' could not be converted to Float"),

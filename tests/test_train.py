@@ -145,7 +145,12 @@ def test_config_composition():
         assert cfg.agent.mode == "regressor" and cfg.agent.alpha == 0.2 and cfg.agent.lam == 0.8
         assert cfg.preset.encoder == "lite" and cfg.preset.hidden == 1024
         assert cfg.run_dir == "runs/push_out_three/iscm_reg/seed3"
-        assert stages_for(cfg) == ["pretrain", "finetune_full", "finetune_pr"]
+        assert stages_for(cfg) == ["pretrain", "finetune_pr"]  # the main job: the encoder's fine-tuning alone
+        for preset in ("smoke", "study", "paper"):
+            assert stages_for(compose("config", overrides=[f"preset={preset}"])) == ["pretrain", "finetune_full",
+                                                                                     "finetune_pr"]
+        both = compose("config", overrides=["preset.finetune_inits=[pr,full]"])
+        assert stages_for(both) == ["pretrain", "finetune_full", "finetune_pr"]  # the trainer's order
         paper = compose("config", overrides=["preset=paper"])
         assert paper.preset.encoder == "paper" and paper.preset.pretrain_frames == 200000
         assert stages_for(compose("config", overrides=["agent=ddpg"])) == ["finetune_scratch"]

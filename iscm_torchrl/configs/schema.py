@@ -35,6 +35,7 @@ Precision = StrEnum("Precision", "bf16 fp32", module=__name__)
 RAdamStep = StrEnum("RAdamStep", "fused foreach", module=__name__)
 UpdateSteps = StrEnum("UpdateSteps", "sequential joint", module=__name__)
 CriticRegression = StrEnum("CriticRegression", "heads min", module=__name__)
+Acting = StrEnum("Acting", "policy random", module=__name__)
 CubeMasses = StrEnum("CubeMasses", "real reference", module=__name__)
 ListenPolicy = StrEnum("ListenPolicy", "scripted random", module=__name__)
 # A trained stage: the name of its checkpoints, logs and summary entry. The order is the trainer's:
@@ -73,6 +74,8 @@ class AgentConfig:
     alpha: Optional[float] = None
     lam: Optional[float] = None
     batch_mean_crossmodal: Optional[bool] = None
+    # configs written before 2026-12-21: the policy acts
+    acting: Acting = Acting.policy
 
 
 @dataclass
@@ -104,6 +107,8 @@ class PresetConfig:
     update_steps: UpdateSteps = UpdateSteps.sequential
     critic_regression: CriticRegression = CriticRegression.heads
     compile_frozen_encoder: bool = False
+    # the fine-tunings stage=all runs after pre-training (configs before 2026-12-21: both)
+    finetune_inits: list[Init] = field(default_factory=lambda: [Init.full, Init.pr])
 
 
 @dataclass

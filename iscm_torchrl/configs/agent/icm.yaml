@@ -8,3 +8,4 @@ icm_scale: 0.2                 # code: reward icm_scale*log(|dF|+1), loss loss_s
 loss_scale: 0.2
 beta: 0.5                      # paper: forward-loss weight in L_D
 eps: 1.0                       # paper: inside the reward's log
+acting: policy                 # pre-training's actions: policy (actor + noise, after the random seed frames) | random (uniform, every frame)

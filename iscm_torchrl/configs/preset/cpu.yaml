@@ -1,10 +1,11 @@
-# A reduced-scale study on 2 CPU cores (lite encoder, the reference's 1024-wide MLPs, batch 128,
-# one update every 2 frames interleaved with acting).
+# The main job on 2 CPU cores (lite encoder, the reference's 1024-wide MLPs, batch 128, one update
+# every 2 frames interleaved with acting): a short pre-training, then the study's 20,000 fine-tuning
+# frames from the pre-trained encoder, under 30 minutes here (docs/performance.md).
 name: cpu
 encoder: lite
 hidden: 1024
-pretrain_frames: 20000
-finetune_frames: 10000
+pretrain_frames: 8000
+finetune_frames: 20000
 init_random_frames: 1000
 frames_per_batch: 2        # act 2 frames, then update once (the reference)
 update_every: 2
@@ -24,3 +25,4 @@ radam: fused              # fused: RAdam's rectified steps in the fused Adam ker
 update_steps: sequential  # sequential: curiosity, critic, actor each stepped in turn (the reference) | joint: one backward of their sum (round 1)
 critic_regression: heads  # heads: each of Q1, Q2 regressed to the target (the reference) | min: min(Q1, Q2) alone (round 1)
 compile_frozen_encoder: true  # fine-tuning's frozen encoder through torch.compile (inductor, weights frozen): 4-8% faster, about 15 s compiling
+finetune_inits: [pr]      # stage=all's fine-tunings: pr (encoder only) | full (encoder, actor, critic) | both; the main job's one

@@ -23,3 +23,4 @@ radam: fused              # fused: RAdam's rectified steps in the fused Adam ker
 update_steps: sequential  # sequential: curiosity, critic, actor each stepped in turn (the reference) | joint: one backward of their sum (round 1)
 critic_regression: heads  # heads: each of Q1, Q2 regressed to the target (the reference) | min: min(Q1, Q2) alone (round 1)
 compile_frozen_encoder: false  # fine-tuning's frozen encoder through torch.compile: checked on the CPU only
+finetune_inits: [full, pr]  # stage=all's fine-tunings: full (encoder, actor, critic), pr (encoder only)
