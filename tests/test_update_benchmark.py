@@ -55,3 +55,20 @@ def test_update_benchmark_rows_read_back():
     assert len(kernels) == 10 and all(k[0].startswith("aten::") for k in kernels)
     assert sum(int(k[3].rstrip("%")) for k in kernels) <= 100 + len(kernels)  # rounded shares of one total
 
+
+
+def test_update_threads_benchmark_rows_read_back():
+    r = subprocess.run([sys.executable, "benchmarks/update_threads.py", "--batch", "8", "--hidden", "32", "--updates",
+                        "1", "--repeats", "1", "--matmul-size", "256"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = r.stdout.splitlines()
+    precision, peak = re.search(r"(fp32|bf16) matmul 256x256 on \d+ threads (\d+) GFLOP/s", lines[0]).groups()
+    rows = _table(lines, "| update |")
+    assert [row[1].split(",")[0] for row in rows] == ["one process", "one process", "two side by side"] * 2
+    for update, run, ms, machine_ms, gflop, gflops, fraction in rows:
+        # side by side, the machine makes two updates in the pair's time
+        assert float(machine_ms) == pytest.approx(float(ms) / (2 if run.startswith("two") else 1), abs=0.06), run
+        assert float(gflops) == pytest.approx(float(gflop) / float(machine_ms) * 1000, rel=0.05, abs=0.1), run
+        assert int(fraction.rstrip("%")) == pytest.approx(100 * float(gflops) / float(peak), abs=1), run
+    assert rows[0][4] == rows[1][4] == rows[2][4] != rows[3][4]  # one pre-training update's FLOPs, then fine-tuning's

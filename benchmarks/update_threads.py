@@ -1,0 +1,108 @@
+"""The cpu preset's update on this machine's cores: one process on every thread, one on one thread,
+and two processes side by side on one thread each (as the study runs its stages, ``jobs=2``).
+
+Usage: ``python benchmarks/update_threads.py [--updates 8] [--repeats 3] [--batch 128] [--hidden 1024]
+[--matmul-size 2048]`` (the defaults: the cpu preset's batch and networks). Rows: the pre-training
+update (ISCM+DDPG) and the fine-tuning update (frozen encoder, compiled as the preset does), each
+way; per row the time of one update in one process, the machine's time per update (side by side:
+the pair's time over two), its GFLOP/s (torch's flop registry, as ``benchmarks/update.py``) and that
+rate as a fraction of the matrix-product rate on every thread in the update's precision, measured in the same run (the
+target of issue 36 is 60%).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from iscm_torchrl.allocator import keep_freed_memory
+from iscm_torchrl.config_check import CONFIG_DIR
+from iscm_torchrl.networks import make_agent_modules
+from iscm_torchrl.objectives import CuriosityDDPG, ISCMLoss
+from iscm_torchrl.train import resolve_precision
+
+from _report import print_table
+from update import A, WARMUP, _rate, make_batch, matmul_rate, update_flops
+
+
+def measure(updates: int, repeats: int, batch_size: int, hidden: int) -> dict[str, float]:
+    """In this process: ms of the pre-training and the fine-tuning update (best of ``repeats``), their FLOPs."""
+    keep_freed_memory()
+    cpu = OmegaConf.load(CONFIG_DIR / "preset" / "cpu.yaml")
+    batch = make_batch(batch_size)
+    torch.manual_seed(0)
+    modules = make_agent_modules(A, cpu.encoder, hidden=hidden)
+    curiosity = ISCMLoss(modules.feature_dim, A, hidden=hidden)
+    out = {}
+    for stage, cur in (("pretrain", curiosity), ("finetune", None)):
+        def make(compiled: bool) -> CuriosityDDPG:
+            return CuriosityDDPG(*copy.deepcopy((modules, cur)), stage=stage, radam=cpu.radam,
+                                 precision=resolve_precision(cpu.precision, "cpu"), compile_frozen_encoder=compiled)
+
+        update = make(stage == "finetune" and cpu.compile_frozen_encoder)  # as the preset trains
+        for _ in range(WARMUP):
+            update(batch)
+        out[f"{stage}_ms"] = 1000 / max(_rate(update, batch, updates) for _ in range(repeats))
+        # a dispatch mode cannot count inside a compiled graph: the eager update's FLOPs (the same work)
+        out[f"{stage}_flop"] = update_flops(make(False), batch)
+    return out
+
+
+def _child(threads: int, args) -> subprocess.Popen:
+    code = (f"import json, sys, torch; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+            f"torch.set_num_threads({threads}); from update_threads import measure; "
+            f"print(json.dumps(measure({args.updates}, {args.repeats}, {args.batch}, {args.hidden})))")
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+
+def _result(proc: subprocess.Popen) -> dict[str, float]:
+    out, _ = proc.communicate()
+    if proc.returncode:
+        raise SystemExit(f"a measuring process failed (exit code {proc.returncode})")
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--updates", type=int, default=8)
+    parser.add_argument("--repeats", type=int, default=3)
+    cpu = OmegaConf.load(CONFIG_DIR / "preset" / "cpu.yaml")
+    parser.add_argument("--batch", type=int, default=cpu.batch_size)
+    parser.add_argument("--hidden", type=int, default=cpu.hidden)
+    parser.add_argument("--matmul-size", type=int, default=2048)
+    args = parser.parse_args()
+    cores = os.cpu_count() or 1
+    precision = resolve_precision(cpu.precision, "cpu")  # fp32 where the CPU lacks bf16
+    peak = matmul_rate(torch.bfloat16 if precision == "bf16" else torch.float32, "cpu", args.repeats,
+                       args.matmul_size)
+    every = _result(_child(cores, args))
+    one = _result(_child(1, args))
+    pair = [_child(1, args) for _ in range(2)]
+    pair = [_result(p) for p in pair]
+    rows = []
+    for stage, label in (("pretrain", "pre-training (ISCM+DDPG)"), ("finetune", "fine-tuning (frozen encoder)")):
+        flop = every[f"{stage}_flop"]
+        side = max(r[f"{stage}_ms"] for r in pair)  # the pair's time for two updates
+        for way, ms, machine_ms in ((f"one process, {cores} threads", every[f"{stage}_ms"], every[f"{stage}_ms"]),
+                                    ("one process, 1 thread", one[f"{stage}_ms"], one[f"{stage}_ms"]),
+                                    ("two side by side, 1 thread each", side, side / 2)):
+            rate = flop / 1e9 / (machine_ms / 1000)
+            rows.append([label, way, f"{ms:.1f}", f"{machine_ms:.1f}", f"{flop / 1e9:.2f}", f"{rate:.1f}",
+                         f"{rate / peak:.0%}"])
+    print_table(f"cpu preset updates ({precision}), batch {args.batch}, hidden {args.hidden}, "
+                f"best of {args.repeats} x {args.updates}; {precision} matmul {args.matmul_size}x{args.matmul_size} on "
+                f"{cores} threads {peak:.0f} GFLOP/s",
+                ["update", "run", "ms/update", "machine ms/update", "GFLOP/update", "GFLOP/s", "of matmul rate"], rows,
+                numeric_from=2)
+
+
+if __name__ == "__main__":
+    main()
