@@ -205,3 +205,24 @@ def test_replayed_resets_bring_a_fresh_eval_env_to_the_episode_an_evaluated_one_
     a, b = used.reset(), fresh.reset()
     assert torch.equal(a["pixels"], b["pixels"])
     assert not torch.equal(a["pixels"], make_env("push_out_ceramic", sound=False, seed=7).reset()["pixels"])
+
+
+def test_the_random_acting_control_killed_inside_pretraining_ends_as_uninterrupted(tmp_path):
+    """agent=icm_random: its uniform random actions after the seed frames are replayed on resume too,
+    and after the replay the random policy goes on from the checkpoint's random state."""
+    args = ["agent=icm_random", "stage=pretrain"]
+    whole, run_dir = tmp_path / "whole", tmp_path / "run"
+    proc = _train(whole, *args)
+    assert proc.wait(timeout=900) == 0, proc.stderr.read()[-2000:]
+    _kill_when(_train(run_dir, *args), lambda: _frames(run_dir / "checkpoints" / "pretrain.pt") >= 200)
+    proc = _train(run_dir, *args, "resume=true")
+    assert proc.wait(timeout=900) == 0, proc.stderr.read()[-2000:]
+    assert "not an exact resume" not in proc.stderr.read()
+    a, b = (_flat(torch.load(d / "checkpoints" / "pretrain_final.pt", weights_only=False)) for d in (whole, run_dir))
+    compared = [k for k in a if "seconds" not in k and not k.startswith("/config")]
+    assert compared == [k for k in b if "seconds" not in k and not k.startswith("/config")]
+    differ = [k for k in compared if not _same(a[k], b[k])]
+    assert not differ, f"{len(differ)} entries differ, e.g. {differ[:5]}"
+    for name in ("impacts", "cube_displacement"):  # the episodes the random actions made
+        rel = Path("logs/pretrain/scalars/explore") / f"{name}.csv"
+        assert (whole / rel).read_text() == (run_dir / rel).read_text()
