@@ -18,6 +18,8 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 import torch
@@ -33,8 +35,20 @@ from _report import print_table
 from update import A, WARMUP, _rate, make_batch, matmul_rate, update_flops
 
 
-def measure(updates: int, repeats: int, batch_size: int, hidden: int) -> dict[str, float]:
-    """In this process: ms of the pre-training and the fine-tuning update (best of ``repeats``), their FLOPs."""
+def _together(barrier: str | None, parties: int, tag: str) -> None:
+    """Wait until ``parties`` processes have reached ``tag`` (files in the folder ``barrier``)."""
+    if barrier is None:
+        return
+    Path(barrier, f"{tag}.{os.getpid()}").touch()
+    while len(list(Path(barrier).glob(f"{tag}.*"))) < parties:
+        time.sleep(0.01)
+
+
+def measure(updates: int, repeats: int, batch_size: int, hidden: int, barrier: str | None = None,
+            parties: int = 1) -> dict[str, float]:
+    """In this process: ms of the pre-training and the fine-tuning update (best of ``repeats``), their
+    FLOPs. With ``barrier``, each timing starts when all ``parties`` processes are ready for it, so the
+    side-by-side timings overlap."""
     keep_freed_memory()
     cpu = OmegaConf.load(CONFIG_DIR / "preset" / "cpu.yaml")
     batch = make_batch(batch_size)
@@ -50,16 +64,21 @@ def measure(updates: int, repeats: int, batch_size: int, hidden: int) -> dict[st
         update = make(stage == "finetune" and cpu.compile_frozen_encoder)  # as the preset trains
         for _ in range(WARMUP):
             update(batch)
-        out[f"{stage}_ms"] = 1000 / max(_rate(update, batch, updates) for _ in range(repeats))
+        rates = []
+        for i in range(repeats):
+            _together(barrier, parties, f"{stage}{i}")
+            rates.append(_rate(update, batch, updates))
+        out[f"{stage}_ms"] = 1000 / max(rates)
         # a dispatch mode cannot count inside a compiled graph: the eager update's FLOPs (the same work)
         out[f"{stage}_flop"] = update_flops(make(False), batch)
     return out
 
 
-def _child(threads: int, args) -> subprocess.Popen:
+def _child(threads: int, args, barrier: str | None = None, parties: int = 1) -> subprocess.Popen:
     code = (f"import json, sys, torch; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
             f"torch.set_num_threads({threads}); from update_threads import measure; "
-            f"print(json.dumps(measure({args.updates}, {args.repeats}, {args.batch}, {args.hidden})))")
+            f"print(json.dumps(measure({args.updates}, {args.repeats}, {args.batch}, {args.hidden}, "
+            f"{barrier!r}, {parties})))")
     return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
 
 
@@ -85,15 +104,15 @@ def main() -> None:
                        args.matmul_size)
     every = _result(_child(cores, args))
     one = _result(_child(1, args))
-    pair = [_child(1, args) for _ in range(2)]
-    pair = [_result(p) for p in pair]
+    with tempfile.TemporaryDirectory() as barrier:
+        pair = [_result(p) for p in [_child(1, args, barrier, 2) for _ in range(2)]]
     rows = []
     for stage, label in (("pretrain", "pre-training (ISCM+DDPG)"), ("finetune", "fine-tuning (frozen encoder)")):
-        flop = every[f"{stage}_flop"]
-        side = max(r[f"{stage}_ms"] for r in pair)  # the pair's time for two updates
-        for way, ms, machine_ms in ((f"one process, {cores} threads", every[f"{stage}_ms"], every[f"{stage}_ms"]),
-                                    ("one process, 1 thread", one[f"{stage}_ms"], one[f"{stage}_ms"]),
-                                    ("two side by side, 1 thread each", side, side / 2)):
+        side = max(pair, key=lambda r: r[f"{stage}_ms"])  # the slower of the pair: its time for two updates
+        for way, run, machine_ms in ((f"one process, {cores} threads", every, every[f"{stage}_ms"]),
+                                     ("one process, 1 thread", one, one[f"{stage}_ms"]),
+                                     ("two side by side, 1 thread each", side, side[f"{stage}_ms"] / 2)):
+            ms, flop = run[f"{stage}_ms"], run[f"{stage}_flop"]  # each process counts its own update's FLOPs
             rate = flop / 1e9 / (machine_ms / 1000)
             rows.append([label, way, f"{ms:.1f}", f"{machine_ms:.1f}", f"{flop / 1e9:.2f}", f"{rate:.1f}",
                          f"{rate / peak:.0%}"])

@@ -200,6 +200,9 @@ def check_config(cfg: DictConfig) -> None:
     inits = [str(init) for init in cfg.preset.finetune_inits]
     if not inits or len(set(inits)) < len(inits):
         raise ConfigError(f"preset.finetune_inits must list full, pr or both, each once, got {inits!r}")
+    if cfg.agent.acting == "random" and cfg.stage == "all" and "pr" not in inits:
+        raise ConfigError(f"agent={cfg.agent.name} acts at random in pre-training and fine-tunes its encoder alone: "
+                          f"preset.finetune_inits must list pr, got {inits!r}")
     if not 0.0 < cfg.preset.gamma <= 1.0:
         raise ConfigError(f"preset.gamma must be in (0, 1], got {cfg.preset.gamma!r}")
     if not 0.0 < cfg.preset.tau <= 1.0:

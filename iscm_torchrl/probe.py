@@ -5,7 +5,8 @@ checkpoint (``pretrain_final.pt``: encoder, actor, critic and the curiosity mode
 ``episodes`` episodes of each behaviour on the run's pre-training task with sound on, and prints a
 markdown table, one row a behaviour:
 
-- ``policy``: the pre-trained actor with its acting noise (std 0.2), what pre-training collected;
+- ``policy``: the pre-trained actor with its acting noise (std 0.2), what pre-training collected (the
+  control ``icm_random``'s pre-training acted at random instead);
 - ``random``: uniform random actions, what the first ``init_random_frames`` collected;
 - ``scripted``: :func:`~iscm_torchrl.tasks.scripted.scripted_push_actions`, pushing every cube out.
 

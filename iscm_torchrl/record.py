@@ -1,7 +1,7 @@
 """An episode of a trained policy as an MP4 whose sound track is the synthesised impact audio.
 
 ``python -m iscm_torchrl.record run=runs/study/study/iscm/seed0`` loads the run's fine-tuned policy
-(``stage=finetune_full`` by default; ``finetune_pr``, ``finetune_scratch``, or ``pretrain`` for the
+(``stage=finetune_pr`` by default; ``finetune_full``, ``finetune_scratch``, or ``pretrain`` for the
 curiosity policy), runs ``episodes`` deterministic episodes on the run's fine-tuning task (or
 ``task=``) with sound on, and writes ``<run>/episode.mp4`` (or ``out=``): per control step one
 video frame, left to right

@@ -2,9 +2,11 @@
 
 ``stage=all`` (default) pre-trains on ``task`` with sound and the intrinsic reward only (the
 extrinsic reward is logged, never used), then fine-tunes on ``finetune_task`` with sound off and
-the encoder frozen, twice: ``init=full`` (encoder, actor and the critic's trunk from pre-training;
-the Q heads and the target critic fresh, as the reference's ``init_from``) and ``init=pr`` (the
-encoder only; actor and critic fresh). ``agent=ddpg`` fine-tunes from scratch with its random
+the encoder frozen, once for each of ``preset.finetune_inits`` (the cpu preset, the main job: ``pr``;
+the others: both): ``init=full`` (encoder, actor and the critic's trunk from pre-training; the Q heads
+and the target critic fresh, as the reference's ``init_from``) and ``init=pr`` (the encoder only;
+actor and critic fresh). ``agent=icm_random``, a control, acts uniformly at random in pre-training
+and fine-tunes with ``init=pr`` alone. ``agent=ddpg`` fine-tunes from scratch with its random
 encoder frozen (the reference), ``agent=ddpg_enc`` with the encoder trained by the critic (URLB).
 Acting and updating interleave: every ``frames_per_batch`` frames, ``frames_per_batch /
 update_every`` updates (the presets: 2 frames, one update, as the reference). ``stage=pretrain``,
@@ -317,7 +319,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
                         metrics.append(updater(rb.sample()))
                         counters["updates"] += 1
                         _record_q(counters, metrics[-1]["q_value"].item())
-                    if cfg.collector.workers > 0:  # the workers' policy copies
+                    if cfg.collector.workers > 0 and not isinstance(acting, RandomPolicy):  # the workers' policy copies
                         collector.update_policy_weights_()
                 timing["update"] += time.perf_counter() - tick
                 frames = counters["frames"]
@@ -456,6 +458,12 @@ def check_resume(cfg: DictConfig, run_dir: Path, option: str = "run_dir") -> Non
         if old[key].name != cfg[key].name:
             raise ConfigError(f"{option} {run_dir} holds a run with {key}={old[key].name}; resume it with "
                               f"{key}={old[key].name} or pick another {option}")
+        # a run goes on as it started: its frames, sizes and update (keys its config predates: the defaults)
+        now = OmegaConf.to_container(cfg[key], resolve=True, enum_to_str=True)
+        for name, was in OmegaConf.to_container(old[key], resolve=True).items():
+            if name in now and now[name] != was:
+                raise ConfigError(f"{option} {run_dir} holds a run with {key}.{name}={was}; resume it with that "
+                                  f"value (got {now[name]}) or pick another {option}")
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:

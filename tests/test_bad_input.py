@@ -28,6 +28,7 @@ CASES = [
      "preset.critic_regression: Invalid value 'max', expected one of [heads, min]"),
     ("train", ["preset.finetune_inits=[pr,pr]"], "preset.finetune_inits must list full, pr or both, each once, got"),
     ("train", ["preset.finetune_inits=[scratch]"], "preset.finetune_inits[0]: Invalid value 'scratch', expected one"),
+    ("train", ["agent=icm_random", "preset.finetune_inits=[full]"], "preset.finetune_inits must list pr, got ['full']"),
     ("train", ["preset.smoothing_std=-0.1"], "preset.smoothing_std must be >= 0 (0: deterministic actions), got -0.1"),
     ("train", ["resume=maybe"], "resume: Value 'maybe' is not a valid bool"),
     ("train", ["agent.alpha=abc"], "agent.alpha: Value 'abc' of type 'str' could not be converted to Float"),
@@ -122,6 +123,19 @@ def test_resume_from_an_export_of_another_agent_is_refused_and_nothing_restored(
                      f"export_dir={exported}"], tmp_path)
     assert "holds a run with agent=icm" in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["export"], "something was restored"
+
+
+def test_resume_with_other_frames_than_the_run_started_with_is_refused(tmp_path):
+    """A run made before the cpu preset changed (20,000 pre-training frames) is not continued at 8,000:
+    the first key that differs is named; keys the run's config predates are not compared."""
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text("agent:\n  name: iscm\npreset:\n  name: cpu\n  pretrain_frames: 20000\n"
+                                         "  batch_size: 128\n")
+    before = sorted(p.name for p in run_dir.iterdir())
+    line = _refused(["iscm_torchrl.train", "agent=iscm", "resume=true", f"run_dir={run_dir}"], tmp_path)
+    assert "holds a run with preset.pretrain_frames=20000; resume it with that value (got 8000)" in line, line
+    assert sorted(p.name for p in run_dir.iterdir()) == before
 
 
 def test_export_dir_in_use_is_refused_and_nothing_created(tmp_path):

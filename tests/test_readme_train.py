@@ -12,10 +12,11 @@ in place of a sweep's list, and ``progress=false`` appended, with ``threads=1`` 
 commands (two threads on two busy cores made a smoke run several times slower; the study sets
 ``threads=1`` itself at ``jobs=2``).
 
-Three README commands compose to the very same trainer config (the quick start's main job, the
-first look ``preset=smoke`` and the Training section's, each at the smoke preset): each is composed
-with hydra's ``--cfg=job``, and a config trained already in this module is not trained twice; the
-test checks the run that config made.
+The README's three trainer commands run at the smoke preset with their own preset's fine-tunings
+(``preset.finetune_inits``), so the quick start's main job and the Training section's command (the
+cpu preset: ``init=pr`` alone) compose to the very same trainer config, the first look ``preset=smoke``
+(both fine-tunings) to another: each is composed with hydra's ``--cfg=job``, and a config trained
+already in this module is not trained twice; the test checks the run that config made.
 """
 
 from __future__ import annotations
@@ -137,10 +138,11 @@ def run(command: str, cwd: Path, *extra: str, timeout: float = TIMEOUT) -> subpr
     return r
 
 
-def check_run(path: Path, agent: str, frames: dict | None = None) -> dict:
-    """A finished trainer run in ``path``: its files and every stage of ``agent`` at the smoke frames."""
+def check_run(path: Path, agent: str, stages: tuple | None = None) -> dict:
+    """A finished trainer run in ``path``: its files and every stage of ``agent`` (or ``stages``) at the
+    smoke frames."""
     summary = json.loads((path / "summary.json").read_text())
-    stages = AGENT_STAGES.get(agent, CURIOSITY_STAGES)
+    stages = stages or AGENT_STAGES.get(agent, CURIOSITY_STAGES)
     assert set(summary) == set(stages)
     for stage in stages:
         expect = SMOKE["pretrain_frames"] if stage == "pretrain" else SMOKE["finetune_frames"]
@@ -205,20 +207,24 @@ _TRAINED: dict[str, Path] = {}  # composed config -> the scratch root of the run
 def test_train_command(command, tmp_path):
     """The quick start's main job, the first look and the Training section's command, at the smoke
     preset, from a scratch repo root: the README's run directory with every stage finished."""
-    command = edit(command, preset="smoke", **SMALL)
+    # the README preset's fine-tunings kept at the smoke scale (the main job's cpu preset: pr alone)
+    preset = value(command, "preset") if "preset=" in command else "cpu"  # config.yaml's default
+    inits = yaml.safe_load((REPO / f"iscm_torchrl/configs/preset/{preset}.yaml").read_text())["finetune_inits"]
+    command = edit(command, preset="smoke", **{"preset.finetune_inits": f"[{','.join(inits)}]"}, **SMALL)
+    stages = ("pretrain", *(f"finetune_{init}" for init in ("full", "pr") if init in inits))
     composed = run(command, tmp_path, "--cfg=job", "--resolve").stdout
     config = yaml.safe_load(composed)
     assert config["preset"]["name"] == "smoke" and config["threads"] == 1
     root = _TRAINED.get(composed)
     if root is None:  # not trained yet in this module: run it
         r = run(command, tmp_path)
-        assert printed_summary(r.stdout).keys() == set(CURIOSITY_STAGES)
+        assert printed_summary(r.stdout).keys() == set(stages)
         root = _TRAINED[composed] = tmp_path
     path = root / config["run_dir"]
     assert config["run_dir"] == f"runs/{config['task']['name']}/{config['agent']['name']}/seed{config['seed']}"
     if "task=push_out_three" in command and config["agent"]["name"] == "iscm":  # the quick start's promise
         assert "`runs/push_out_three/iscm/seed0/`" in README and path == root / "runs/push_out_three/iscm/seed0"
-    check_run(path, config["agent"]["name"])
+    check_run(path, config["agent"]["name"], stages)
     assert yaml.safe_load((path / "config.yaml").read_text())["preset"]["name"] == "smoke"
 
 

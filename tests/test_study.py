@@ -4,7 +4,10 @@ import json
 import subprocess
 import sys
 
-from iscm_torchrl.study import run_dir, run_state
+from hydra import compose, initialize_config_module
+
+from iscm_torchrl.study import AGENT_STAGES, run_dir, run_state, train_command
+from iscm_torchrl.train import stages_for
 
 PY = sys.executable
 
@@ -68,3 +71,17 @@ def test_bad_study_input_is_one_line_and_exit_2(tmp_path):
         r = study(*args, f"root={tmp_path}")
         assert r.returncode == 2 and word in r.stderr and "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_the_study_trains_the_stages_of_every_variant_at_every_preset():
+    """The trainer config the study's command composes for each agent trains exactly the agent's
+    stages, also at the cpu preset, whose main job fine-tunes from the encoder alone."""
+    with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        for preset in ("cpu", "smoke", "round3"):
+            study = compose("study", overrides=[f"preset={preset}", f"agents=[{','.join(AGENT_STAGES)}]"])
+            command = train_command(study)
+            fixed = [a for a in command[command.index("-m", 2) + 1:] if "=" in a and not a.startswith(
+                ("seed=", "agent=", "run_dir=", "export_dir=", "hydra"))]
+            assert "preset.finetune_inits=[full,pr]" in fixed
+            for agent, stages in AGENT_STAGES.items():
+                assert stages_for(compose("config", overrides=[*fixed, f"agent={agent}"])) == list(stages), agent

@@ -25,13 +25,14 @@ def read_csv(path: Path) -> list[tuple[int, float]]:
     return [(int(a), float(b)) for a, b in (ln.split(",") for ln in path.read_text().splitlines() if ln)]
 
 
-@pytest.mark.parametrize("agent", ["iscm", "iscm_reg", "icm", "ddpg", "ddpg_enc"])
+@pytest.mark.parametrize("agent", ["iscm", "iscm_reg", "icm", "icm_random", "ddpg", "ddpg_enc"])
 def test_smoke_preset_end_to_end(agent, tmp_path):
     run_dir = tmp_path / "run"
     r = train(f"agent={agent}", "preset=smoke", f"run_dir={run_dir}")
     assert r.returncode == 0, r.stderr[-2000:]
     summary = json.loads((run_dir / "summary.json").read_text())
-    stages = ["finetune_scratch"] if agent.startswith("ddpg") else ["pretrain", "finetune_full", "finetune_pr"]
+    stages = {"ddpg": ["finetune_scratch"], "ddpg_enc": ["finetune_scratch"],
+              "icm_random": ["pretrain", "finetune_pr"]}.get(agent, ["pretrain", "finetune_full", "finetune_pr"])
     assert sorted(summary) == sorted(stages)
     for stage in stages:
         frames = 300 if stage == "pretrain" else 200

@@ -6,7 +6,7 @@ defaults:
   - override hydra/job_logging: disabled
 
 run: null                      # a trainer run directory (required)
-stage: finetune_full           # whose policy: finetune_full | finetune_pr | finetune_scratch | pretrain
+stage: finetune_pr             # whose policy: finetune_pr (every curiosity run has it) | finetune_full | finetune_scratch | pretrain
 seed: 0
 episodes: 1
 out: null                      # default: <run>/episode.mp4
