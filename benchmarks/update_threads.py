@@ -61,7 +61,8 @@ def measure(updates: int, repeats: int, batch_size: int, hidden: int, barrier: s
             return CuriosityDDPG(*copy.deepcopy((modules, cur)), stage=stage, radam=cpu.radam,
                                  precision=resolve_precision(cpu.precision, "cpu"), compile_frozen_encoder=compiled)
 
-        update = make(stage == "finetune" and cpu.compile_frozen_encoder)  # as the preset trains
+        compiled = stage == "finetune" and cpu.compile_frozen_encoder
+        update = make(compiled)  # as the preset trains
         for _ in range(WARMUP):
             update(batch)
         rates = []
@@ -69,8 +70,8 @@ def measure(updates: int, repeats: int, batch_size: int, hidden: int, barrier: s
             _together(barrier, parties, f"{stage}{i}")
             rates.append(_rate(update, batch, updates))
         out[f"{stage}_ms"] = 1000 / max(rates)
-        # a dispatch mode cannot count inside a compiled graph: the eager update's FLOPs (the same work)
-        out[f"{stage}_flop"] = update_flops(make(False), batch)
+        # a dispatch mode cannot count inside a compiled graph: there, an eager update's FLOPs (the same work)
+        out[f"{stage}_flop"] = update_flops(make(False) if compiled else update, batch)
     return out
 
 

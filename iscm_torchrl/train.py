@@ -259,7 +259,8 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
         init_random, action_replay = int(p.init_random_frames), None
         # the control agent=icm_random: uniform random actions every frame (the collector's own random
         # policy draws the seed frames the same way), the updates as usual
-        acting = RandomPolicy(env.action_spec) if pretrain and cfg.agent.acting == "random" else policy
+        random_acting = pretrain and cfg.agent.acting == "random"
+        acting = RandomPolicy(env.action_spec) if random_acting else policy
         if replay is not None:  # the collector runs the stage from its first frame again
             replay_eval_resets(eval_env, len(counters["evals"]), int(p.eval_episodes))
             action_replay = ActionReplay()
@@ -319,7 +320,7 @@ def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None)
                         metrics.append(updater(rb.sample()))
                         counters["updates"] += 1
                         _record_q(counters, metrics[-1]["q_value"].item())
-                    if cfg.collector.workers > 0 and not isinstance(acting, RandomPolicy):  # the workers' policy copies
+                    if cfg.collector.workers > 0 and not random_acting:  # the workers' policy copies
                         collector.update_policy_weights_()
                 timing["update"] += time.perf_counter() - tick
                 frames = counters["frames"]
