@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from iscm_torchrl.provenance import machine
-from iscm_torchrl.report import markdown_table
+from iscm_torchrl.study.tables import markdown_table
+from iscm_torchrl.trainer.provenance import machine
 
 
 def print_table(context: str, header: list[str], rows: list[list[str]], numeric_from: int = 1) -> None:

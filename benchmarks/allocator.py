@@ -1,4 +1,4 @@
-"""The update with glibc's default allocator settings against :func:`~iscm_torchrl.allocator.keep_freed_memory`.
+"""The update with glibc's default allocator settings against :func:`~iscm_torchrl.trainer.allocator.keep_freed_memory`.
 
 Usage: ``python benchmarks/allocator.py [--updates 20] [--threads 1] [--repeats 2]``.
 
@@ -18,11 +18,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from _report import print_table
 from omegaconf import OmegaConf
 
-from iscm_torchrl.config_check import CONFIG_DIR
-
-from _report import print_table
+from iscm_torchrl.trainer.config_check import CONFIG_DIR
 
 WORKER = r"""
 import json, resource, sys, time
@@ -31,7 +30,7 @@ sys.path.insert(0, {bench!r})
 keep, agent, updates, threads = {keep}, {agent!r}, {updates}, {threads}
 encoder, hidden, batch_size, radam = {encoder!r}, {hidden}, {batch_size}, {radam!r}
 if keep:
-    from iscm_torchrl.allocator import keep_freed_memory
+    from iscm_torchrl.trainer.allocator import keep_freed_memory
     assert keep_freed_memory(), "mallopt refused"
 from update import A, WARMUP, make_batch
 from iscm_torchrl.networks import make_agent_modules

@@ -16,17 +16,15 @@ import argparse
 from pathlib import Path
 
 import torch
+from _report import print_table
+from mani_skill.utils.gym_utils import clip_and_scale_action
 from omegaconf import OmegaConf
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
-
-from mani_skill.utils.gym_utils import clip_and_scale_action
 
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.objectives.update import SATURATION
 from iscm_torchrl.tasks.robots.open_manipulator_p import OpenManipulatorP
-from iscm_torchrl.train import load_acting_policy
-
-from _report import print_table
+from iscm_torchrl.trainer.build import load_acting_policy
 
 
 def targets(run: Path, seed: int) -> tuple[torch.Tensor, torch.Tensor, int]:

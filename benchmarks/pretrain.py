@@ -17,13 +17,12 @@ import tempfile
 import time
 
 import torch
+from _report import print_table
 from hydra import compose, initialize_config_module
 
-from iscm_torchrl.allocator import keep_freed_memory
 from iscm_torchrl.envs import make_env
-from iscm_torchrl.train import run
-
-from _report import print_table
+from iscm_torchrl.trainer.allocator import keep_freed_memory
+from iscm_torchrl.trainer.runner import run
 
 
 def _env_step(sound: bool, steps: int = 300) -> float:
@@ -41,7 +40,7 @@ def _env_step(sound: bool, steps: int = 300) -> float:
 
 
 def main() -> None:
-    keep_freed_memory()  # as the trainer's command does (iscm_torchrl/allocator.py)
+    keep_freed_memory()  # as the trainer's command does (iscm_torchrl/trainer/allocator.py)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=3000)
     parser.add_argument("--agent", default="iscm")

@@ -8,7 +8,7 @@ agents' seed frames), so two checkouts compare on the same layouts and the same 
 observations (nothing rendered: contacts and motion do not depend on the camera), the default
 control mode, physx_cpu. Per episode:
 
-- impacts: (step, cube) pairs with an impact impulse above zero (as ``iscm_torchrl.exploration``);
+- impacts: (step, cube) pairs with an impact impulse above zero (as ``iscm_torchrl.trainer.episode_stats``);
 - displacement: m, each cube's xy distance from its start at the episode's end, summed over cubes;
 - tool speed: m/s, the tool centre's largest displacement between two control steps over their 0.05 s;
 - joint speed: rad/s, the largest arm-joint speed read after any control step.
@@ -24,11 +24,10 @@ import argparse
 import gymnasium as gym
 import numpy as np
 import torch
+from _report import print_table
 from scipy import stats
 
 import iscm_torchrl.tasks  # noqa: F401
-
-from _report import print_table
 
 
 def run_episodes(task: str, episodes: int, seed: int, hold: int = 1) -> dict[str, np.ndarray]:

@@ -5,7 +5,7 @@ Usage: ``python benchmarks/update.py [--batch 128] [--updates 6] [--encoder lite
 
 Rows per agent, all from one run, interleaved so that each sees the same machine state:
 
-- ``plain PyTorch fp32``: the paper code's update written by hand (``reference_update.py``: the
+- ``plain PyTorch fp32``: the paper code's update written by hand (``iscm_torchrl/objectives/reference_update.py``: the
   reference's float ``grid_sample`` augmentation, ``/ 255 - 0.5``, one RAdam per network, NCHW);
 - ``TorchRL fp32``: :class:`~iscm_torchrl.objectives.CuriosityDDPG` in fp32 (our composition:
   TensorDict losses, DDPGLoss, SoftUpdate; the uint8 shift, the folded pixel scaling,
@@ -39,20 +39,19 @@ import copy
 import time
 
 import torch
+from _report import print_table
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torch.profiler import ProfilerActivity, profile
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import flop_registry
 
-from iscm_torchrl.allocator import keep_freed_memory
-from iscm_torchrl.config_check import CONFIG_DIR
 from iscm_torchrl.networks import make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss
-from iscm_torchrl.train import resolve_precision
-
-from _report import print_table
-from reference_update import ReferenceUpdate
+from iscm_torchrl.objectives.reference_update import ReferenceUpdate
+from iscm_torchrl.trainer.allocator import keep_freed_memory
+from iscm_torchrl.trainer.build import resolve_precision
+from iscm_torchrl.trainer.config_check import CONFIG_DIR
 
 A = 4
 WARMUP = 6  # updates before timing: RAdam's rectified steps begin at the 6th
@@ -143,7 +142,7 @@ def _sync(batch) -> None:
 
 
 def main() -> None:
-    keep_freed_memory()  # as the trainer's command does (iscm_torchrl/allocator.py)
+    keep_freed_memory()  # as the trainer's command does (iscm_torchrl/trainer/allocator.py)
     cpu = OmegaConf.load(CONFIG_DIR / "preset" / "cpu.yaml")
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=cpu.batch_size)

@@ -23,16 +23,15 @@ import time
 from pathlib import Path
 
 import torch
+from _report import print_table
 from omegaconf import OmegaConf
+from update import WARMUP, A, _rate, make_batch, matmul_rate, update_flops
 
-from iscm_torchrl.allocator import keep_freed_memory
-from iscm_torchrl.config_check import CONFIG_DIR
 from iscm_torchrl.networks import make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ISCMLoss
-from iscm_torchrl.train import resolve_precision
-
-from _report import print_table
-from update import A, WARMUP, _rate, make_batch, matmul_rate, update_flops
+from iscm_torchrl.trainer.allocator import keep_freed_memory
+from iscm_torchrl.trainer.build import resolve_precision
+from iscm_torchrl.trainer.config_check import CONFIG_DIR
 
 
 def _together(barrier: str | None, parties: int, tag: str) -> None:

@@ -13,24 +13,12 @@ import time
 from pathlib import Path
 
 import hydra
-import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from iscm_torchrl.config_check import check_output_file, check_seed, exit_on_config_error, run_checked
 from iscm_torchrl.materials import MATERIAL_NAMES
-
-
-def save_frame_strip(pixels: torch.Tensor, path: str, every: int = 2) -> None:
-    """Write frames [T, 3 * k, H, W] (uint8) as one PNG row, every ``every``-th frame.
-
-    ``pixels`` may be frame stacks (``make_env``'s ``CatFrames`` gives 3 * k channels, oldest frame
-    first): each step's newest RGB frame, its last 3 channels, is drawn.
-    """
-    import imageio.v2 as imageio
-
-    strip = torch.cat(list(pixels[::every, -3:].permute(0, 2, 3, 1)), dim=1)
-    imageio.imwrite(path, strip.cpu().numpy().astype(np.uint8))
+from iscm_torchrl.media import save_frame_strip
+from iscm_torchrl.trainer.config_check import check_output_file, check_seed, exit_on_config_error, run_checked
 
 
 @hydra.main(config_path="configs", config_name="demo", version_base="1.3")

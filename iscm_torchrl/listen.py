@@ -8,34 +8,20 @@ low frequencies at the bottom, upscaled to 84x84).
 
 from __future__ import annotations
 
-import wave
 from pathlib import Path
 
 import hydra
-import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from iscm_torchrl.config_check import ConfigError, check_output_file, check_seed, exit_on_config_error, run_checked
-
-
-def write_wav(path: str, audio: torch.Tensor, sample_rate: int) -> None:
-    """Write mono audio [T] in full-scale units as 16-bit PCM (clipped to [-1, 1])."""
-    pcm = (audio.clamp(-1, 1) * 32767).round().to(torch.int16).cpu().numpy()
-    with wave.open(path, "wb") as f:
-        f.setnchannels(1)
-        f.setsampwidth(2)
-        f.setframerate(sample_rate)
-        f.writeframes(pcm.tobytes())
-
-
-def frames_and_spectrograms(pixels: torch.Tensor, spectrograms: torch.Tensor) -> np.ndarray:
-    """An image [2H, T*W, 3] (uint8): frames [T, 3, H, W] over spectrograms [T, 1, F, F] in [-1, 1]."""
-    h, w = pixels.shape[-2:]
-    spec = torch.nn.functional.interpolate(spectrograms.flip(-2), size=(h, w), mode="nearest")
-    spec = ((spec + 1) * 127.5).to(torch.uint8).expand(-1, 3, -1, -1)
-    grid = torch.cat([pixels, spec], dim=-2)  # [T, 3, 2H, W]
-    return grid.permute(2, 0, 3, 1).reshape(2 * h, -1, 3).cpu().numpy()
+from iscm_torchrl.media import frames_and_spectrograms, write_wav
+from iscm_torchrl.trainer.config_check import (
+    ConfigError,
+    check_output_file,
+    check_seed,
+    exit_on_config_error,
+    run_checked,
+)
 
 
 @hydra.main(config_path="configs", config_name="listen", version_base="1.3")

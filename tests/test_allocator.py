@@ -8,7 +8,7 @@ import sys
 LOOP = r"""
 import resource, sys, torch
 if sys.argv[1] == "keep":
-    from iscm_torchrl.allocator import keep_freed_memory
+    from iscm_torchrl.trainer.allocator import keep_freed_memory
     assert keep_freed_memory()
 for _ in range(20):
     torch.empty(10_000_000).fill_(1.0)

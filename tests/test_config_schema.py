@@ -5,8 +5,8 @@ import pytest
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
-from iscm_torchrl.config_check import CONFIG_DIR
 from iscm_torchrl.configs import schema
+from iscm_torchrl.trainer.config_check import CONFIG_DIR
 
 COMMANDS = {"config": schema.TrainConfig, "study": schema.StudyConfig, "report": schema.ReportConfig,
             "record": schema.RecordConfig, "demo": schema.DemoConfig, "listen": schema.ListenConfig,
@@ -38,7 +38,7 @@ def test_every_group_option_fills_its_schema(group, node):
 
 def test_curiosity_keys_are_set_exactly_where_the_agent_uses_them():
     """ICM sets its six keys and no crossmodal one; ISCM all twelve; DDPG none (null)."""
-    from iscm_torchrl.config_check import CURIOSITY_KEYS
+    from iscm_torchrl.trainer.config_check import CURIOSITY_KEYS
 
     all_keys = CURIOSITY_KEYS["iscm"]
     with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
@@ -71,7 +71,7 @@ def test_values_arrive_typed_and_enums_compare_as_their_strings():
     ("env.num_envs=2.5", "could not be converted to Integer"),
 ])
 def test_the_schema_refuses_wrong_types_and_values_outside_its_sets(override, words):
-    from iscm_torchrl.config_check import ConfigError, check_composes
+    from iscm_torchrl.trainer.config_check import ConfigError, check_composes
 
     with pytest.raises(ConfigError) as e:
         check_composes([override], "config")
@@ -80,7 +80,7 @@ def test_the_schema_refuses_wrong_types_and_values_outside_its_sets(override, wo
 
 
 def test_a_sweep_is_checked_value_by_value():
-    from iscm_torchrl.config_check import ConfigError, check_composes
+    from iscm_torchrl.trainer.config_check import ConfigError, check_composes
 
     check_composes(["seed=0,1", "agent=ddpg,icm"], "config")
     with pytest.raises(ConfigError, match="seed: Value 'x'"):

@@ -3,7 +3,7 @@
 import torch
 from tensordict import TensorDict
 
-from iscm_torchrl.exploration import EpisodeStats
+from iscm_torchrl.trainer.episode_stats import EpisodeStats
 
 
 def _batch(impulse, sound, done, displacement):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from iscm_torchrl.rl_stats import bootstrap_mean_band, iqm_interval, probability_of_improvement
+from iscm_torchrl.study.rl_stats import bootstrap_mean_band, iqm_interval, probability_of_improvement
 
 # 3 seeds x 4 points (S != K, so a wrong axis cannot pass), one NaN and one all-NaN point.
 CURVES = np.array([[0.0, 1.0, 2.0, np.nan],
@@ -119,7 +119,7 @@ def test_bootstrap_intervals_do_not_hang_on_the_global_rng_and_give_it_back(stat
     from rliable import library as rly
     from rliable import metrics
 
-    from iscm_torchrl import rl_stats
+    from iscm_torchrl.study import rl_stats
 
     a, b = [0.1, 0.35, 0.4, 0.8, 0.95, 1.3], [0.2, 0.5, 0.6, 0.9, 1.0, 1.1]
     if statistic == "iqm":

@@ -1,11 +1,9 @@
 """Parity with the paper's code: one CuriosityDDPG update equals the reference's update, written in
-plain PyTorch from xf-zhao/ISCM (benchmarks/reference_update.py), on the same weights, batch and
+plain PyTorch from xf-zhao/ISCM (iscm_torchrl/objectives/reference_update.py), on the same weights, batch and
 random draws: losses, intrinsic reward and every network's parameters after two updates, for ICM,
 ISCM and ISCM/Reg pre-training, fine-tuning from init=full and init=pr, and both DDPGs from scratch."""
 
 import copy
-import sys
-from pathlib import Path
 
 import pytest
 import torch
@@ -13,10 +11,8 @@ from tensordict import TensorDict
 
 from iscm_torchrl.networks import make_agent_modules, orthogonal_init
 from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss
-from iscm_torchrl.train import load_pretrained
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from reference_update import ReferenceUpdate, reference_init_from  # noqa: E402
+from iscm_torchrl.objectives.reference_update import ReferenceUpdate, reference_init_from
+from iscm_torchrl.trainer.build import load_pretrained
 
 A, B, HIDDEN, SEED = 4, 16, 32, 5
 # float32 tolerance, loosened by the reference's augmentation: grid_sample at integer offsets

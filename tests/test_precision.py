@@ -14,7 +14,7 @@ from tensordict import TensorDict
 
 from iscm_torchrl.networks import make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss
-from iscm_torchrl.train import resolve_precision
+from iscm_torchrl.trainer.build import resolve_precision
 
 A, B = 4, 128
 WARM_UPDATES = 10

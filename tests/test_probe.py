@@ -7,7 +7,7 @@ import sys
 import torch
 from tensordict import TensorDict
 
-from iscm_torchrl.probe import n_step_batch, table
+from iscm_torchrl.study.probe import n_step_batch, table
 
 PY = sys.executable
 

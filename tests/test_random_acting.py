@@ -8,7 +8,8 @@ from hydra import compose, initialize_config_module
 from scipy import stats
 from torchrl.envs import Transform
 
-import iscm_torchrl.train as trainer
+import iscm_torchrl.trainer.stage as stage
+from iscm_torchrl.trainer import run, stages_for
 
 RANDOM_FRAMES = 50  # the collector's random seed frames, for both agents
 
@@ -40,9 +41,9 @@ def pretrain_actions(agent: str, tmp_path, monkeypatch) -> torch.Tensor:
         env.append_transform(recorders[-1])
         return env
 
-    build = trainer.build_env
-    monkeypatch.setattr(trainer, "build_env", build_env)
-    summary = trainer.run(cfg)
+    build = stage.build_env
+    monkeypatch.setattr(stage, "build_env", build_env)
+    summary = run(cfg)
     assert summary["pretrain"]["updates"] == (200 - RANDOM_FRAMES) // 2 + 1  # the updates ran as usual
     actions = torch.cat([a.reshape(-1, 4) for a in recorders[0].actions])  # the training env's (the first built)
     assert len(actions) == 200
@@ -63,7 +64,7 @@ def test_random_acting_fine_tunes_its_encoder_alone():
         for preset in ("smoke", "study", "round3"):
             cfg = compose("config", overrides=["agent=icm_random", f"preset={preset}"])
             assert cfg.agent.acting == "random" and cfg.agent.curiosity == "icm"
-            assert trainer.stages_for(cfg) == ["pretrain", "finetune_pr"]
+            assert stages_for(cfg) == ["pretrain", "finetune_pr"]
         for agent in ("icm", "iscm", "iscm_reg"):
             assert compose("config", overrides=[f"agent={agent}"]).agent.acting == "policy"
 

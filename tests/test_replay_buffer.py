@@ -7,7 +7,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.objectives.value import TD0Estimator
 
-from iscm_torchrl.train import build_replay_buffer
+from iscm_torchrl.trainer.build import build_replay_buffer
 
 GAMMA = 0.5
 

@@ -9,9 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from iscm_torchrl.report import (Study, auc, binned, claims, compare, diagnostic_rows, make_report, mean_ci, verdict,
-                                 verdict_changed)
 from iscm_torchrl.study import AGENT_STAGES
+from iscm_torchrl.study.claims import claims, compare, verdict, verdict_changed
+from iscm_torchrl.study.report import make_report
+from iscm_torchrl.study.runs import Study, auc, binned, mean_ci
+from iscm_torchrl.study.tables import diagnostic_rows
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -117,7 +119,8 @@ def test_report_from_synthetic_runs(tmp_path):
 
 
 def _rows(root):
-    from iscm_torchrl.report import Study, exploration_rows, variant_rows
+    from iscm_torchrl.study.runs import Study
+    from iscm_torchrl.study.tables import exploration_rows, variant_rows
 
     study = Study.load(root, "cpu")
     return variant_rows(study), exploration_rows(study)
@@ -189,7 +192,7 @@ def test_bands_are_bootstrap_intervals_inside_the_seeds_range(tmp_path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from iscm_torchrl.report import _band
+    from iscm_torchrl.study.figures import _band
 
     _fake_run(tmp_path, "ddpg", 0, -1.0)
     _fake_run(tmp_path, "ddpg", 1, 0.5)
@@ -204,7 +207,7 @@ def test_bands_are_bootstrap_intervals_inside_the_seeds_range(tmp_path):
 def test_iqm_and_probability_of_improvement_by_hand():
     from scipy import stats
 
-    from iscm_torchrl.rl_stats import iqm_interval, probability_of_improvement
+    from iscm_torchrl.study.rl_stats import iqm_interval, probability_of_improvement
 
     values = [0.1, -0.3, 0.7, 0.2, 0.5]
     point, low, high = iqm_interval(values)

@@ -1,6 +1,6 @@
 """A run killed and resumed ends bit for bit where an uninterrupted run with the same seed ends:
 weights, optimizer states, RNG states, counters, evaluations and logs, killed inside pre-training,
-between the stages and inside a fine-tuning (iscm_torchrl.resume replays the recorded frames), and
+between the stages and inside a fine-tuning (iscm_torchrl.trainer.resume replays the recorded frames), and
 one whose machine was lost in its last stage, continued from its export_dir alone.
 Also: a checkpoint keeps the replay buffer's contents, including the transitions the n-step
 transform holds back."""
@@ -162,7 +162,7 @@ def test_a_checkpoint_keeps_the_buffer_and_the_n_step_transitions_held_back(tmp_
     from torchrl.data import LazyMemmapStorage, TensorDictReplayBuffer
     from torchrl.envs import MultiStepTransform
 
-    from iscm_torchrl import checkpoint
+    from iscm_torchrl.trainer import checkpoint
 
     def buffer(path):
         return TensorDictReplayBuffer(storage=LazyMemmapStorage(100, scratch_dir=path, ndim=2), batch_size=4,
@@ -196,7 +196,7 @@ def test_replayed_resets_bring_a_fresh_eval_env_to_the_episode_an_evaluated_one_
     """ManiSkill draws an episode seed at each reset only: after k evaluation episodes (stepped with
     random actions here), a fresh env given k resets starts the same next episode."""
     from iscm_torchrl.envs import make_env
-    from iscm_torchrl.resume import replay_eval_resets
+    from iscm_torchrl.trainer.resume import replay_eval_resets
 
     used, fresh = (make_env("push_out_ceramic", sound=False, seed=7) for _ in range(2))
     for _ in range(3):

@@ -7,7 +7,7 @@ import sys
 from hydra import compose, initialize_config_module
 
 from iscm_torchrl.study import AGENT_STAGES, run_dir, run_state, train_command
-from iscm_torchrl.train import stages_for
+from iscm_torchrl.trainer.runner import stages_for
 
 PY = sys.executable
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_module
 
-from iscm_torchrl.train import stages_for
+from iscm_torchrl.trainer.runner import stages_for
 
 PY = sys.executable
 
@@ -184,7 +184,7 @@ def test_the_acting_policy_encodes_every_step():
     from tensordict import TensorDict
 
     from iscm_torchrl.networks import make_agent_modules
-    from iscm_torchrl.train import build_policy
+    from iscm_torchrl.trainer.build import build_policy
 
     modules = make_agent_modules(4, "lite", hidden=16)
     policy = build_policy(modules)

@@ -5,7 +5,7 @@ key's type, and the enums the values a key allows. Hydra merges each YAML file i
 when it composes a config, so an unknown key, a value of the wrong type (``seed=abc``,
 ``preset.gamma=abc``) or a value outside an enum (``stage=train``) is refused before the command
 runs, in hydra's words. What a schema cannot say (ranges, files that exist, CUDA) is checked by
-hand in :mod:`iscm_torchrl.config_check`.
+hand in :mod:`iscm_torchrl.trainer.config_check`.
 
 Each primary YAML file names its schema first in its defaults list (``- train_schema``); the
 enums are ``StrEnum`` s, so a composed value compares and prints as its string.

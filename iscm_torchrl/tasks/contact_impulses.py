@@ -71,15 +71,7 @@ class ContactImpulseRecorder:
         self.material_id = torch.tensor([material_id(m) for m in materials], device=self.device)
         self.mic_position = torch.tensor(mic_position, dtype=torch.float32, device=self.device)
 
-        # Pairs (a, b): a is always a cube; b is a surface, a robot link or a later cube.
-        # Velocity table rows: cubes 0..C-1, links C..C+L-1, a zero row for static surfaces.
-        zero_row = n_cubes + len(self.robot_links)
-        pairs: list[tuple[object, object, int, int, int]] = []  # (a, b, kind, b_cube, b_vel_row)
-        for i, cube in enumerate(self.cubes):
-            pairs += [(cube, s, PARTNER_TABLE, -1, zero_row) for s in surfaces]
-            pairs += [(cube, link, PARTNER_ROBOT, -1, n_cubes + j) for j, link in enumerate(self.robot_links)]
-            pairs += [(cube, other, PARTNER_CUBE, j, j) for j, other in enumerate(self.cubes) if j > i]
-        self._pairs = pairs
+        self._pairs = pairs = self._make_pairs(surfaces)
         n_pairs = len(pairs)
         gpu = scene.gpu_sim_enabled
         # CPU: the per-substep data is filled by Python from get_contacts(), so it lives in numpy
@@ -87,31 +79,8 @@ class ContactImpulseRecorder:
         # times that on such small arrays); GPU: torch on the sim device. _reduce() serves both.
         zeros = (lambda *shape: torch.zeros(shape, device=self.device)) if gpu else \
             (lambda *shape: np.zeros(shape, dtype=np.float32))
-
-        # 0/1 matrices that sum pair quantities onto cubes, [P, C], and onto (cube, partner kind),
-        # [P, C * kinds]; a cube-cube pair acts on both of its cubes.
-        self._to_cube = zeros(n_pairs, n_cubes)
-        self._to_cube_kind = zeros(n_pairs, n_cubes * _KINDS)
-        for p, (a, _, kind, b_cube, _) in enumerate(pairs):
-            for c in (self.cubes.index(a), b_cube):
-                if c >= 0:
-                    self._to_cube[p, c] = 1.0
-                    self._to_cube_kind[p, c * _KINDS + kind - 1] = 1.0
-
-        if gpu:
-            # The contact query is created at the first substep, after the GPU scene is initialised.
-            self._gpu_query = None
-            self._pair_cube = torch.tensor([self.cubes.index(p[0]) for p in pairs], device=self.device)
-            self._pair_vel_row = torch.tensor([p[4] for p in pairs], device=self.device)
-        else:
-            # One env: contacts are matched to pairs by their two body components (either order);
-            # each entry says whether the cube is the first body and whether the partner moves.
-            self._cpu_pair_index = {}
-            for p, (a, b, kind, *_) in enumerate(pairs):
-                ca, cb = a._bodies[0], b._bodies[0]
-                moves = kind != PARTNER_TABLE
-                self._cpu_pair_index[(ca, cb)] = (p, True, moves)
-                self._cpu_pair_index[(cb, ca)] = (p, False, moves)
+        self._make_pair_sums(zeros)
+        self._make_pair_lookup(gpu)
 
         # Raw pair impulses (N*s) and relative velocities (m/s) per substep, [N, 1 + S, P, 3];
         # slot 0 holds the previous step's last substep, the contact history of the first rise.
@@ -132,6 +101,49 @@ class ContactImpulseRecorder:
         self.impact_partner = torch.zeros(shape, dtype=torch.long, device=self.device)
         self.scrape = torch.zeros(shape, device=self.device)
         self._substep = 0
+
+    def _make_pairs(self, surfaces: Sequence[Actor]) -> list[tuple[object, object, int, int, int]]:
+        """The contact pairs (a, b, kind, b_cube, b_vel_row): a is always a cube; b is a surface, a
+        robot link or a later cube. Velocity table rows: cubes 0..C-1, links C..C+L-1, a zero row
+        for static surfaces."""
+        n_cubes = len(self.cubes)
+        zero_row = n_cubes + len(self.robot_links)
+        pairs: list[tuple[object, object, int, int, int]] = []
+        for i, cube in enumerate(self.cubes):
+            pairs += [(cube, s, PARTNER_TABLE, -1, zero_row) for s in surfaces]
+            pairs += [(cube, link, PARTNER_ROBOT, -1, n_cubes + j) for j, link in enumerate(self.robot_links)]
+            pairs += [(cube, other, PARTNER_CUBE, j, j) for j, other in enumerate(self.cubes) if j > i]
+        return pairs
+
+    def _make_pair_sums(self, zeros) -> None:
+        """0/1 matrices that sum pair quantities onto cubes, [P, C], and onto (cube, partner kind),
+        [P, C * kinds]; a cube-cube pair acts on both of its cubes."""
+        n_pairs, n_cubes = len(self._pairs), len(self.cubes)
+        self._to_cube = zeros(n_pairs, n_cubes)
+        self._to_cube_kind = zeros(n_pairs, n_cubes * _KINDS)
+        for p, (a, _, kind, b_cube, _) in enumerate(self._pairs):
+            for c in (self.cubes.index(a), b_cube):
+                if c >= 0:
+                    self._to_cube[p, c] = 1.0
+                    self._to_cube_kind[p, c * _KINDS + kind - 1] = 1.0
+
+    def _make_pair_lookup(self, gpu: bool) -> None:
+        """How contacts are matched to pairs: on the GPU by a contact query (created at the first
+        substep, after the GPU scene is initialised); on the CPU, one env, by their two body
+        components (either order), each entry saying whether the cube is the first body and whether
+        the partner moves."""
+        pairs = self._pairs
+        if gpu:
+            self._gpu_query = None
+            self._pair_cube = torch.tensor([self.cubes.index(p[0]) for p in pairs], device=self.device)
+            self._pair_vel_row = torch.tensor([p[4] for p in pairs], device=self.device)
+            return
+        self._cpu_pair_index = {}
+        for p, (a, b, kind, *_) in enumerate(pairs):
+            ca, cb = a._bodies[0], b._bodies[0]
+            moves = kind != PARTNER_TABLE
+            self._cpu_pair_index[(ca, cb)] = (p, True, moves)
+            self._cpu_pair_index[(cb, ca)] = (p, False, moves)
 
     def reset(self, env_idx: torch.Tensor) -> None:
         """Forget the contact history of the sub-scenes ``env_idx`` (their cubes were teleported)."""

@@ -1,4 +1,5 @@
-"""The paper code's agent update in plain PyTorch: the oracle of the parity test and the benchmark.
+"""The paper code's agent update in plain PyTorch: the oracle that tests/test_parity.py and
+benchmarks/update.py compare :class:`~iscm_torchrl.objectives.CuriosityDDPG` with (not used in training).
 
 Written from the semantics of xf-zhao/ISCM at cc40d77 (``agent/icm.py`` ``ICMAgent.update``,
 ``agent/ddpg.py`` ``DDPGAgent.update_critic`` / ``update_actor`` / ``init_from``, ``utils.py``
@@ -123,66 +124,73 @@ class ReferenceUpdate:
         with torch.no_grad():
             next_obs = self.encode(_random_shift(batch["next_pixels"], 4, self.generator))
         out = {}
-        if self.reward_free:
-            if self.encoder_opt is not None:
-                self.encoder_opt.zero_grad(set_to_none=True)
-            loss = 0.0
-            intr_cross_reward = 0.0
-            if self.crossmodal is not None:
-                cross_obs = self.cross_target(batch["spectrogram"])
-                self.crossmodal_opt.zero_grad(set_to_none=True)
-                cross_loss = self.criterion(self.crossmodal(obs), cross_obs) * self.crossmodal_scale
-                with torch.no_grad():
-                    error = self.criterion(self.crossmodal(obs), cross_obs)
-                    intr_cross_reward = torch.log(error + 1.0) * self.crossmodal_scale
-                out["loss_crossmodal"] = cross_loss
-                loss = cross_loss
-            forward_error, backward_error = self.icm_errors(obs, action, next_obs)
-            self.icm_opt.zero_grad(set_to_none=True)
-            icm_loss = (forward_error.mean() + backward_error.mean()) * self.icm_scale * 0.2
-            out["loss_icm"] = icm_loss
-            (icm_loss + loss).backward()
-            if self.crossmodal_opt is not None:
-                self.crossmodal_opt.step()
-            self.icm_opt.step()
-            if self.encoder_opt is not None:
-                self.encoder_opt.step()
-            with torch.no_grad():
-                forward_error, _ = self.icm_errors(obs, action, next_obs)
-                reward = torch.log(forward_error + 1.0) * self.icm_scale + intr_cross_reward
-        else:
-            reward = batch["reward"]
+        reward = self._update_curiosity(obs, action, next_obs, batch, out) if self.reward_free else batch["reward"]
         out["reward"] = reward
         # ICMAgent.update hands the critic detached features; DDPGAgent.update (URLB's DDPG, the
         # encoder trained in fine-tuning) does not, and steps the encoder with the critic.
         critic_trains_encoder = self.encoder_opt is not None and not self.reward_free
         critic_obs = obs if critic_trains_encoder else obs.detach()
         obs, next_obs = obs.detach(), next_obs.detach()
-        # update_critic
+        out["loss_value"] = self._update_critic(critic_obs, action, reward, discount, next_obs, critic_trains_encoder)
+        out["loss_actor"] = self._update_actor(obs)
+        with torch.no_grad():  # soft update
+            for p, tp in zip(self.critic.parameters(), self.critic_target.parameters()):
+                tp.data.copy_(self.tau * p.data + (1 - self.tau) * tp.data)
+        return {k: v.detach() for k, v in out.items()}
+
+    def _update_curiosity(self, obs, action, next_obs, batch, out: dict) -> torch.Tensor:
+        """ICMAgent.update's curiosity step (and the crossmodal model's): the losses into ``out``;
+        returns the intrinsic reward after the step."""
+        if self.encoder_opt is not None:
+            self.encoder_opt.zero_grad(set_to_none=True)
+        loss = 0.0
+        intr_cross_reward = 0.0
+        if self.crossmodal is not None:
+            cross_obs = self.cross_target(batch["spectrogram"])
+            self.crossmodal_opt.zero_grad(set_to_none=True)
+            cross_loss = self.criterion(self.crossmodal(obs), cross_obs) * self.crossmodal_scale
+            with torch.no_grad():
+                error = self.criterion(self.crossmodal(obs), cross_obs)
+                intr_cross_reward = torch.log(error + 1.0) * self.crossmodal_scale
+            out["loss_crossmodal"] = cross_loss
+            loss = cross_loss
+        forward_error, backward_error = self.icm_errors(obs, action, next_obs)
+        self.icm_opt.zero_grad(set_to_none=True)
+        icm_loss = (forward_error.mean() + backward_error.mean()) * self.icm_scale * 0.2
+        out["loss_icm"] = icm_loss
+        (icm_loss + loss).backward()
+        if self.crossmodal_opt is not None:
+            self.crossmodal_opt.step()
+        self.icm_opt.step()
+        if self.encoder_opt is not None:
+            self.encoder_opt.step()
+        with torch.no_grad():
+            forward_error, _ = self.icm_errors(obs, action, next_obs)
+            return torch.log(forward_error + 1.0) * self.icm_scale + intr_cross_reward
+
+    def _update_critic(self, obs, action, reward, discount, next_obs, trains_encoder: bool) -> torch.Tensor:
+        """DDPGAgent.update_critic: both Q heads regress the smoothed, clipped double-Q target."""
         with torch.no_grad():
             next_action = _sample(self.actor(next_obs), self.std, self.std_clip, self.generator)
             _, target_heads = self.critic_target(next_obs, next_action)
             target_q = reward + discount * target_heads.min(-1, keepdim=True).values
-        _, heads = self.critic(critic_obs, action)
+        _, heads = self.critic(obs, action)
         critic_loss = F.mse_loss(heads[:, :1], target_q) + F.mse_loss(heads[:, 1:], target_q)
-        if critic_trains_encoder:
+        if trains_encoder:
             self.encoder_opt.zero_grad(set_to_none=True)
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
-        if critic_trains_encoder:
+        if trains_encoder:
             self.encoder_opt.step()
-        out["loss_value"] = critic_loss
-        # update_actor
+        return critic_loss
+
+    def _update_actor(self, obs) -> torch.Tensor:
+        """DDPGAgent.update_actor: -min(Q1, Q2) at a smoothed action of the stepped critic."""
         policy_action = _sample(self.actor(obs), self.std, self.std_clip, self.generator)
         _, heads = self.critic(obs, policy_action)
         actor_loss = -heads.min(-1, keepdim=True).values.mean()
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
-        out["loss_actor"] = actor_loss
-        # soft update
-        with torch.no_grad():
-            for p, tp in zip(self.critic.parameters(), self.critic_target.parameters()):
-                tp.data.copy_(self.tau * p.data + (1 - self.tau) * tp.data)
-        return {k: v.detach() for k, v in out.items()}
+        return actor_loss

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["save_atomic", "load", "rng_state", "seed_all", "set_rng_state", "replay_dir"]
+__all__ = ["save_atomic", "load", "rng_state", "seed_all", "set_rng_state", "replay_dir", "write_text_atomic"]
 
 
 def seed_all(seed: int) -> None:
@@ -82,3 +82,10 @@ def _n_step(replay_buffer) -> list:
     from torchrl.envs import MultiStepTransform
 
     return [t for t in replay_buffer.transform if isinstance(t, MultiStepTransform)]
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file renamed over it: a kill leaves the old file or the new."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)

@@ -10,7 +10,7 @@ episode:
 - ``sound_fraction``: fraction of the episode's steps with a ``sound_event`` (only with sound on).
 
 Episodes cross batch boundaries, so the running sums live here, per env. They are not
-checkpointed: a resumed stage rebuilds them by replaying its recorded frames (:mod:`iscm_torchrl.resume`).
+checkpointed: a resumed stage rebuilds them by replaying its recorded frames (:mod:`iscm_torchrl.trainer.resume`).
 """
 
 from __future__ import annotations

@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import functools
+import json
 import os
 import platform
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import torch
 
-_REPO = Path(__file__).resolve().parent.parent
+from iscm_torchrl.trainer.checkpoint import write_text_atomic
+
+_REPO = Path(__file__).resolve().parents[2]
 
 
 @functools.cache
@@ -45,3 +50,12 @@ def machine() -> str:
     gpu = f", GPU {torch.cuda.get_device_name(0)}" if torch.cuda.is_available() else ", no GPU"
     return (f"{cpu}, {os.cpu_count()} cores{memory}{gpu}; torch {torch.__version__}, "
             f"{torch.get_num_threads()} threads")
+
+
+def record_start(path: Path) -> None:
+    """Append this start (time, commit, machine, command line) to a run's ``provenance.json``:
+    a resumed run lists every start, so a result names all the code that made it."""
+    starts = json.loads(path.read_text()) if path.exists() else []
+    starts.append({"started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "commit": commit(), "machine": machine(),
+                   "argv": sys.argv[1:]})
+    write_text_atomic(path, json.dumps(starts, indent=2))

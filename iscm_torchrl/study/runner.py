@@ -12,7 +12,7 @@ committed stage by stage goes on from a fresh clone.
 The seven variants of the paper (Table I, Figs. 3 and 4) come from four trainer runs a seed:
 ``ddpg`` fine-tunes from scratch with its random encoder frozen (the reference), ``ddpg_enc``
 (not one of the paper's) with the encoder trained by the critic (URLB's DDPG), and each curiosity
-agent pre-trains once and fine-tunes twice, ``init=full`` and ``init=pr`` (:data:`VARIANTS`). The
+agent pre-trains once and fine-tunes twice, ``init=full`` and ``init=pr`` (:data:`~iscm_torchrl.study.variants.VARIANTS`). The
 control ``icm_random`` (``agents=[...,icm_random]``) pre-trains ICM's losses on uniform random
 actions and fine-tunes from its encoder alone.
 """
@@ -25,27 +25,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-import hydra
 from omegaconf import DictConfig
 
-from iscm_torchrl.config_check import ConfigError, check_writable_dir, exit_on_config_error, run_checked
-
-# Variant name -> (agent, trainer stage): the paper's labels.
-VARIANTS: dict[str, tuple[str, str]] = {
-    "DDPG": ("ddpg", "finetune_scratch"),
-    "DDPG-Enc": ("ddpg_enc", "finetune_scratch"),
-    "ICM": ("icm", "finetune_full"),
-    "ICM-PR": ("icm", "finetune_pr"),
-    "ISCM": ("iscm", "finetune_full"),
-    "ISCM-PR": ("iscm", "finetune_pr"),
-    "ISCM/Reg": ("iscm_reg", "finetune_full"),
-    "ISCM/Reg-PR": ("iscm_reg", "finetune_pr"),
-}
-AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",),
-                "icm": ("pretrain", "finetune_full", "finetune_pr"),
-                "iscm": ("pretrain", "finetune_full", "finetune_pr"),
-                "iscm_reg": ("pretrain", "finetune_full", "finetune_pr"),
-                "icm_random": ("pretrain", "finetune_pr")}  # the control: its policy never acted
+from iscm_torchrl.study.variants import AGENT_STAGES
+from iscm_torchrl.trainer.config_check import ConfigError, check_writable_dir
 
 
 def run_dir(root: str | Path, preset: str, agent: str, seed: int | str) -> Path:
@@ -94,9 +77,8 @@ def check_study(cfg: DictConfig) -> None:
         raise ConfigError(f"unknown agents {list(unknown)}; allowed: a non-empty list of {', '.join(AGENT_STAGES)}")
 
 
-@hydra.main(config_path="configs", config_name="study", version_base="1.3")
-@exit_on_config_error
-def _main(cfg: DictConfig) -> None:
+def run_study(cfg: DictConfig) -> None:
+    """Print each run's state and the trainer's command, then run it (``dry_run``: print only)."""
     check_study(cfg)
     states = {(a, s): run_state(run_dir(cfg.root, cfg.preset.name, a, s), a,
                                 run_dir(cfg.results, cfg.preset.name, a, s))
@@ -109,11 +91,3 @@ def _main(cfg: DictConfig) -> None:
         return
     # The trainer checks its own arguments (preset, task) and exits with 2 on bad ones.
     raise SystemExit(subprocess.call(command))
-
-
-def main() -> None:
-    run_checked(_main, "study")
-
-
-if __name__ == "__main__":
-    main()

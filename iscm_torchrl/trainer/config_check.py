@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import torch
-
 from omegaconf import DictConfig
 
 import iscm_torchrl.configs  # noqa: F401  (registers the configs' types in hydra's ConfigStore)
@@ -28,7 +27,7 @@ import iscm_torchrl.configs  # noqa: F401  (registers the configs' types in hydr
 __all__ = ["ConfigError", "check_argv", "check_config", "check_output_file", "check_seed", "check_writable_dir",
            "exit_on_config_error", "run_checked", "GROUPS"]
 
-CONFIG_DIR = Path(__file__).with_name("configs")
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
 GROUPS = ("task", "agent", "preset")
 POSITIVE = ("pretrain_frames", "finetune_frames", "frames_per_batch", "batch_size", "buffer_size", "n_step",

@@ -1,0 +1,131 @@
+"""The results page's rows and markdown tables.
+
+Per fine-tuning variant (:func:`variant_rows`) and per curiosity agent's pre-training
+(:func:`exploration_rows`), one value a seed of each statistic; their interquartile means with
+stratified-bootstrap intervals (:func:`iqm_rows`); the fidelity diagnostics' rows
+(:func:`diagnostic_rows`); the number formats (:func:`_fmt`: mean ± 95% CI, :func:`_interval`:
+point [low, high]) and :func:`markdown_table`, which the benchmarks' output also uses.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from iscm_torchrl.study.rl_stats import iqm_interval
+from iscm_torchrl.study.runs import Study, auc, mean_ci, read_scalar
+from iscm_torchrl.study.variants import VARIANTS
+
+AGENT_LABELS = {"icm": "ICM", "iscm": "ISCM", "iscm_reg": "ISCM/Reg"}
+EXPLORE = (("impacts", "impacts per episode"), ("cube_displacement", "cube displacement per episode (m)"),
+           ("sound_fraction", "fraction of steps with sound"))
+
+
+def variant_rows(study: Study) -> dict[str, dict[str, list[float]]]:
+    """Per variant, per metric, one value a seed: final eval return and success, AUC of the eval
+    and training returns, success rate over the training episodes."""
+    rows = {}
+    for variant, (agent, stage) in VARIANTS.items():
+        total = study.frames(stage)
+        metrics: dict[str, list[float]] = {k: [] for k in ("final_return", "final_success", "auc_eval",
+                                                           "auc_train", "train_success")}
+        for path in study.finished(agent, stage).values():
+            summary = json.loads((path / "summary.json").read_text())[stage]
+            metrics["final_return"].append(summary["final_return"])
+            metrics["final_success"].append(summary["final_success"])
+            metrics["auc_eval"].append(auc(read_scalar(path, stage, "eval/return"), total))
+            metrics["auc_train"].append(auc(read_scalar(path, stage, "train/episode_reward"), total))
+            metrics["train_success"].append(float(np.mean(read_scalar(path, stage, "train/success")[:, 1])))
+        if metrics["final_return"]:
+            rows[variant] = metrics
+    return rows
+
+
+def exploration_rows(study: Study) -> dict[str, dict[str, list[float]]]:
+    """Per curiosity agent, per pre-training statistic, one mean over the episodes a seed."""
+    rows = {}
+    for agent in AGENT_LABELS:
+        runs = study.finished(agent, "pretrain")
+        if not runs:
+            continue
+        metrics: dict[str, list[float]] = {"episodes": [], "extrinsic_return": [], "successes_per_100": []}
+        for name, _ in EXPLORE:
+            metrics[name] = []
+        for path in runs.values():
+            reward = read_scalar(path, "pretrain", "train/episode_reward")[:, 1]
+            metrics["episodes"].append(float(len(reward)))
+            metrics["extrinsic_return"].append(float(reward.mean()))
+            success = read_scalar(path, "pretrain", "train/success")[:, 1]
+            metrics["successes_per_100"].append(100 * float(success.mean()))
+            for name, _ in EXPLORE:
+                v = read_scalar(path, "pretrain", f"explore/{name}")[:, 1]
+                metrics[name].append(float(v.mean()) if len(v) else float("nan"))
+        rows[AGENT_LABELS[agent]] = metrics
+    return rows
+
+
+def _fmt(values: list[float], digits: int = 2) -> str:
+    m, h = mean_ci(values)
+    if np.isnan(m):
+        return "n/a"
+    return f"{m:.{digits}f}" if np.isnan(h) else f"{m:.{digits}f} ± {h:.{digits}f}"
+
+
+def _interval(point: float, low: float, high: float, digits: int = 2) -> str:
+    if np.isnan(point):
+        return "n/a"
+    return f"{point:.{digits}f}" + ("" if np.isnan(low) else f" [{low:.{digits}f}, {high:.{digits}f}]")
+
+
+def iqm_rows(rows: dict, keys: tuple[str, ...] = ("auc_eval", "auc_train", "final_return"),
+             digits: tuple[int, ...] = (2, 2, 2)) -> list[list[str]]:
+    """Per variant (or agent) of ``rows``: its seeds and the IQM [95% stratified-bootstrap interval]
+    of each statistic in ``keys`` (one value a seed), with ``digits`` decimals each."""
+    return [[v, str(len(m[keys[0]])), *(_interval(*iqm_interval(m[k]), d) for k, d in zip(keys, digits, strict=True))]
+            for v, m in rows.items()]
+
+
+def _mean_over(curve: np.ndarray, start: float = -np.inf, stop: float = np.inf) -> float:
+    v = curve[(curve[:, 0] > start) & (curve[:, 0] <= stop), 1] if len(curve) else np.zeros(0)
+    v = v[~np.isnan(v)]
+    return float(v.mean()) if len(v) else float("nan")
+
+
+def diagnostic_rows(study: Study) -> tuple[list[list[str]], list[list[str]]]:
+    """The fidelity diagnostics: per curiosity agent, the mean intrinsic reward of pre-training's
+    samples with and without sound; per fine-tuning variant, the critic's mean Q at its first update,
+    1,000 frames later and at its last log, and the fraction of saturated actions over its first
+    1,000 frames of updates and over the whole stage. Mean ± 95% CI over seeds."""
+    pre = []
+    for agent, label in AGENT_LABELS.items():
+        runs = study.finished(agent, "pretrain").values()
+        if runs:
+            sound = [_mean_over(read_scalar(r, "pretrain", "train/intrinsic_reward_sound")) for r in runs]
+            silent = [_mean_over(read_scalar(r, "pretrain", "train/intrinsic_reward_silent")) for r in runs]
+            sat = [_mean_over(read_scalar(r, "pretrain", "train/action_saturation")) for r in runs]
+            pre.append([label, str(len(sound)), _fmt(sound, 3), _fmt(silent, 3), _fmt(sat, 3)])
+    fine = []
+    for variant, (agent, stage) in VARIANTS.items():
+        runs = study.finished(agent, stage).values()
+        if not runs:
+            continue
+        q = [json.loads((r / "summary.json").read_text())[stage].get("q_value", {}) for r in runs]
+        start = [qq.get("start", float("nan")) for qq in q]
+        later = [qq.get("after_1000", float("nan")) for qq in q]
+        end = [c[-1, 1] if len(c) else float("nan") for c in (read_scalar(r, stage, "train/q_value") for r in runs)]
+        sat = [read_scalar(r, stage, "train/action_saturation") for r in runs]
+        first = [_mean_over(c, stop=c[0, 0] + 1000) if len(c) else float("nan") for c in sat]
+        fine.append([variant, str(len(q)), _fmt(start, 3), _fmt(later, 3), _fmt(end, 3), _fmt(first, 3),
+                     _fmt([_mean_over(c) for c in sat], 3)])
+    return pre, fine
+
+
+def markdown_table(header: list[str], rows: list[list[str]], empty: str = "none",
+                   numeric_from: int = 1) -> list[str]:
+    """A markdown table (columns from ``numeric_from`` on right-aligned); one row saying ``empty``
+    when there are no rows."""
+    lines = ["| " + " | ".join(header) + " |",
+             "|" + "|".join("---:" if i >= numeric_from else "---" for i in range(len(header))) + "|"]
+    rows = rows or [[f"({empty})"] + [""] * (len(header) - 1)]
+    return lines + ["| " + " | ".join(row) + " |" for row in rows]
