@@ -12,18 +12,16 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import hydra
 import torch
 from omegaconf import DictConfig
 
 from iscm_torchrl.materials import MATERIAL_NAMES
 from iscm_torchrl.media import save_frame_strip
-from iscm_torchrl.trainer.config_check import check_output_file, check_seed, exit_on_config_error, run_checked
+from iscm_torchrl.trainer.config_check import check_output_file, check_seed, hydra_command
 
 
-@hydra.main(config_path="configs", config_name="demo", version_base="1.3")
-@exit_on_config_error
-def _main(cfg: DictConfig) -> None:
+def demo(cfg: DictConfig) -> None:
+    """Run the command on ``cfg`` (configs/demo.yaml)."""
     check_seed(cfg.seed)
     if cfg.frames_png:
         check_output_file(Path(cfg.frames_png), "frames_png")
@@ -60,8 +58,7 @@ def _main(cfg: DictConfig) -> None:
     env.close()
 
 
-def main() -> None:
-    run_checked(_main, "demo")
+main = hydra_command("demo", demo)
 
 
 if __name__ == "__main__":

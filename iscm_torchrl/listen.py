@@ -10,23 +10,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import hydra
 import torch
 from omegaconf import DictConfig
 
 from iscm_torchrl.media import frames_and_spectrograms, write_wav
-from iscm_torchrl.trainer.config_check import (
-    ConfigError,
-    check_output_file,
-    check_seed,
-    exit_on_config_error,
-    run_checked,
-)
+from iscm_torchrl.trainer.config_check import ConfigError, check_output_file, check_seed, hydra_command
 
 
-@hydra.main(config_path="configs", config_name="listen", version_base="1.3")
-@exit_on_config_error
-def _main(cfg: DictConfig) -> None:
+def listen(cfg: DictConfig) -> None:
+    """Run the command on ``cfg`` (configs/listen.yaml)."""
     import imageio.v2 as imageio
 
     check_seed(cfg.seed)
@@ -58,8 +50,7 @@ def _main(cfg: DictConfig) -> None:
     env.close()
 
 
-def main() -> None:
-    run_checked(_main, "listen")
+main = hydra_command("listen", listen)
 
 
 if __name__ == "__main__":

@@ -62,6 +62,20 @@ def run_checked(app: Callable[[], None], config_name: str) -> None:
     app()
 
 
+def hydra_command(config_name: str, body: Callable[[DictConfig], None]) -> Callable[[], None]:
+    """The ``main`` of a command: the command line checked (:func:`run_checked`), hydra composes
+    ``configs/<config_name>.yaml`` with it, and ``body`` runs on the config; a ConfigError it raises
+    is one line and exit code 2."""
+    import hydra
+
+    @hydra.main(config_path=str(CONFIG_DIR), config_name=config_name, version_base="1.3")
+    @exit_on_config_error
+    def app(cfg: DictConfig) -> None:
+        body(cfg)
+
+    return functools.partial(run_checked, app, config_name)
+
+
 SWEEP_FUNCTIONS = ("range(", "choice(", "interval(", "glob(", "tag(", "sort(", "shuffle(")
 
 
