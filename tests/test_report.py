@@ -118,6 +118,40 @@ def test_report_from_synthetic_runs(tmp_path):
     assert verdicts["Sec. IV: with sound the agent interacts more with the objects"].startswith("holds")
 
 
+def test_round3_page_has_the_control_the_random_anchor_and_round2_beside(tmp_path):
+    """Round 3's page (preset=round3): the control ICM-Random-PR as a variant, its pre-training as the
+    uniform-random-actions row and anchor of the claims about interaction, and round 2's verdicts
+    (docs/results.md's own claims table, not the round-1 tables it quotes) and tables beside."""
+    from iscm_torchrl.study.claims import previous_verdicts
+
+    root = tmp_path / "runs"
+    for seed in range(3):
+        for agent, level in (("ddpg", -1.0), ("icm", -0.5), ("iscm", 0.0), ("icm_random", -0.8)):
+            _fake_run(root, agent, seed, level)
+    (root / "cpu").rename(root / "round3")
+    out = tmp_path / "docs"
+    text = make_report(root, "round3", out / "figures", out / "results.md", bins=4, command="report",
+                       page="docs/round3").read_text()
+    lines = text.splitlines()
+    assert "Variant runs finished: 18 of 27" in text and "ICM-Random-PR 3)." in text  # 8 variants + the control
+    row = [c.strip() for c in next(ln for ln in lines if ln.startswith("| uniform random actions |")).split("|")]
+    assert row[2] == "3" and row[6].startswith("-7.00 ±")  # impacts: 10 * level + seed, seeds 0-2
+    claims_rows = {ln.split(" | ")[0][2:]: ln.split(" | ") for ln in lines if ln.startswith(("| Sec.", "| Control:"))}
+    impacts = claims_rows["Sec. IV: ICM interacts more with the objects than uniform random actions "
+                          "(impacts per episode)"]
+    assert impacts[1].startswith("impacts per episode, ICM - random: +3.000") and impacts[3].startswith("holds")
+    control = claims_rows["Control: curiosity's data makes a better encoder than random data "
+                          "(ICM-PR above ICM-Random-PR)"]
+    assert control[3].startswith("holds")  # ICM-PR's returns sit 0.3 above the control's
+    assert "| claim | numbers (Welch) | P(improvement) | verdict | round 2 verdict | changed |" in text
+    round2 = previous_verdicts(REPO / "docs" / "results.md")
+    fig3 = next(ln for ln in lines if ln.startswith("| Fig. 3: ISCM above ICM |")).split(" | ")
+    assert fig3[4] == round2["Fig. 3: ISCM above ICM"] != previous_verdicts(REPO / "docs" / "round1" / "results.md")[
+        "Fig. 3: ISCM above ICM"]
+    assert "## Round 2 (before the arm went where the action says)" in text and "[docs/results.md](../results.md)" in text
+    assert "### Fine-tuning" in text.split("## Round 2")[1]
+
+
 def _rows(root):
     from iscm_torchrl.study.runs import Study
     from iscm_torchrl.study.tables import exploration_rows, variant_rows

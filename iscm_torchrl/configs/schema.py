@@ -172,6 +172,7 @@ class ReportConfig:
 
     preset: PresetConfig = MISSING
     root: str = MISSING
+    page: str = MISSING
     notes: str = MISSING
     figures_dir: str = MISSING
     results: str = MISSING

@@ -1,10 +1,11 @@
-"""The paper's claims checked against the study, and round 1's verdicts beside them.
+"""The paper's claims checked against the study, and the previous round's verdicts beside them.
 
 :func:`compare` gives a difference of means with its 95% Welch interval, :func:`verdict` says how it
 bears on a claim, :func:`claims` checks each of the paper's claims the study has both sides of (with
-the probability of improvement), and :func:`round1_verdicts` reads round 1's verdicts from
-``docs/round1/results.md`` (:data:`ROUND1`) so that :func:`verdict_changed` can say whether a
-verdict changed, by its kind (:data:`VERDICT_KINDS`).
+the probability of improvement; where the study has the control, the claims about interaction also
+against uniform random actions, and the encoder against the one trained on random data), and
+:func:`previous_verdicts` reads an earlier round's verdicts from its page so that
+:func:`verdict_changed` can say whether a verdict changed, by its kind (:data:`VERDICT_KINDS`).
 """
 
 from __future__ import annotations
@@ -14,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from iscm_torchrl.study.rl_stats import probability_of_improvement
-from iscm_torchrl.study.tables import _interval
+from iscm_torchrl.study.tables import RANDOM_ACTIONS, _interval
 
-ROUND1 = Path(__file__).resolve().parents[2] / "docs" / "round1" / "results.md"
+CLAIM_PREFIXES = ("Fig.", "Sec.", "Control:")  # how a claims table's rows begin
 
 
 def compare(a: list[float], b: list[float]) -> tuple[float, float]:
@@ -66,12 +67,12 @@ def verdict(diff: float, half: float, expect: str) -> str:
 VERDICT_KINDS = ("holds", "does not hold", "not shown", "consistent")
 
 
-def verdict_changed(now: str, before: str | None) -> str:
-    """Whether a claim's verdict changed between round 1 (``before``; ``None`` where round 1 did
-    not check it) and this round (``now``), by its kind (holds, does not hold, not shown,
+def verdict_changed(now: str, before: str | None, previous: str = "round 1") -> str:
+    """Whether a claim's verdict changed between the ``previous`` round (``before``; ``None`` where it
+    did not check it) and this round (``now``), by its kind (holds, does not hold, not shown,
     consistent): ``"yes"``, ``"no"``, or why it cannot be said yet."""
     if before is None:
-        return "not checked in round 1"
+        return f"not checked in {previous}"
     kind_now, kind_before = (next((k for k in VERDICT_KINDS if v.startswith(k)), None) for v in (now, before))
     if kind_now is None:
         return "not yet (no interval this round)"
@@ -111,13 +112,26 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str, str]]:
         if a in variants and b in variants:
             check(f"Fig. 4: discriminator and regressor comparable ({a} vs {b})", variants[a]["auc_train"],
                   variants[b]["auc_train"], f"fine-tuning AUC return, {a} - {b}", expect="zero")
+    for agent in ("ICM", "ISCM"):  # the anchor of every claim about interaction
+        if agent in explore and RANDOM_ACTIONS in explore:
+            for name, label in (("impacts", "impacts per episode"), ("cube_displacement", "cube displacement (m)")):
+                check(f"Sec. IV: {agent} interacts more with the objects than {RANDOM_ACTIONS} ({label})",
+                      explore[agent][name], explore[RANDOM_ACTIONS][name], f"{label}, {agent} - random")
+    if "ICM-PR" in variants and "ICM-Random-PR" in variants:
+        check("Control: curiosity's data makes a better encoder than random data (ICM-PR above ICM-Random-PR)",
+              variants["ICM-PR"]["auc_train"], variants["ICM-Random-PR"]["auc_train"],
+              "fine-tuning AUC return, ICM-PR - ICM-Random-PR")
     return out
 
 
-def round1_verdicts() -> dict[str, str]:
-    """Round 1's verdict for each claim (its claims table), by the claim's text."""
-    if not ROUND1.exists():
+def previous_verdicts(page: Path) -> dict[str, str]:
+    """An earlier round's verdict for each claim, by the claim's text: the ``verdict`` column of the
+    claims table in its page's own claims section (not the tables of the rounds it quotes)."""
+    if not page.exists():
         return {}
-    rows = [ln.strip("|").split(" | ") for ln in ROUND1.read_text().splitlines() if ln.startswith("| Fig.")
-            or ln.startswith("| Sec.")]
-    return {r[0].strip(): r[-1].strip() for r in rows}
+    section = next((s for s in page.read_text().split("\n## ") if s.startswith("The paper's claims")), "")
+    rows = [ln.strip("|").split(" | ") for ln in section.splitlines() if ln.startswith("| ")]
+    if not rows or rows[0][0].strip() != "claim":
+        return {}
+    col = [c.strip() for c in rows[0]].index("verdict")
+    return {r[0].strip(): r[col].strip() for r in rows[1:] if r[0].strip().startswith(CLAIM_PREFIXES)}

@@ -18,8 +18,10 @@ from iscm_torchrl.study.runs import Study, binned, read_scalar
 from iscm_torchrl.study.tables import AGENT_LABELS
 from iscm_torchrl.study.variants import VARIANTS
 
-# The paper's colours: ICM orange, ISCM green, ISCM/Reg red, DDPG grey; -PR dashed.
-COLOURS = {"ddpg": "0.45", "ddpg_enc": "0.7", "icm": "tab:orange", "iscm": "tab:green", "iscm_reg": "tab:red"}
+# The paper's colours: ICM orange, ISCM green, ISCM/Reg red, DDPG grey; -PR dashed; the control (ICM's
+# losses on uniform random actions) brown.
+COLOURS = {"ddpg": "0.45", "ddpg_enc": "0.7", "icm": "tab:orange", "iscm": "tab:green", "iscm_reg": "tab:red",
+           "icm_random": "tab:brown"}
 
 
 def _band(ax, runs: dict[int, Path], stage: str, metric: str, total: int, bins: int, label: str, colour: str,

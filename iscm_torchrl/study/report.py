@@ -7,15 +7,17 @@ writes, the same bytes from the same inputs:
 
 - ``fig2_pretrain_extrinsic.png``: extrinsic episode return monitored (never used) during
   pre-training, ICM vs ISCM (the paper's Fig. 2);
-- ``fig3_finetune.png``: fine-tuning episode return of DDPG, ICM, ICM-PR, ISCM, ISCM-PR (Fig. 3);
+- ``fig3_finetune.png``: fine-tuning episode return of DDPG, ICM, ICM-PR, ISCM, ISCM-PR (Fig. 3), and the
+  control ICM-Random-PR where the study ran it;
 - ``fig4_discriminator_vs_regressor.png``: ISCM and ISCM-PR against ISCM/Reg and ISCM/Reg-PR (Fig. 4);
 - ``fig5_exploration.png``: impacts per episode, cube displacement and fraction of steps with
-  sound during pre-training, per curiosity agent;
+  sound during pre-training, per curiosity agent (and uniform random actions: the control's pre-training);
 - ``fig6_aggregate.png``: the interquartile mean (IQM) of each variant's fine-tuning AUC and final
   return, with 95% stratified-bootstrap intervals (rliable);
 - ``results.md``: the tables (mean and 95% Student-t interval over seeds; IQM and bootstrap
   intervals), the paper's claims checked by a Welch interval and by the probability of
-  improvement, beside round 1's verdicts (``docs/round1/results.md``), the fidelity diagnostics,
+  improvement, beside the previous round's verdicts (:data:`PREVIOUS`: round 3's page beside round 2's
+  ``docs/results.md``, round 2's and any other beside round 1's ``docs/round1/results.md``), the fidelity diagnostics,
   the commands, the commits and the machines.
 
 Curves: each seed's episodes are averaged in ``bins`` equal frame windows, then the seeds are
@@ -24,17 +26,18 @@ one seed). Only finished stages (in ``summary.json``) are used.
 
 The page is put together here from :mod:`~iscm_torchrl.study.runs` (the runs and per-run numbers),
 :mod:`~iscm_torchrl.study.tables` (rows and tables), :mod:`~iscm_torchrl.study.claims` (the claim
-checks and round 1's verdicts) and :mod:`~iscm_torchrl.study.figures` (the figures).
+checks and the previous round's verdicts) and :mod:`~iscm_torchrl.study.figures` (the figures).
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 from omegaconf import DictConfig
 
-from iscm_torchrl.study.claims import ROUND1, claims, round1_verdicts, verdict_changed
+from iscm_torchrl.study.claims import claims, previous_verdicts, verdict_changed
 from iscm_torchrl.study.figures import figure_aggregate, figure_curves, figure_pretrain
 from iscm_torchrl.study.runs import Study
 from iscm_torchrl.study.tables import (
@@ -47,18 +50,44 @@ from iscm_torchrl.study.tables import (
     markdown_table,
     variant_rows,
 )
-from iscm_torchrl.study.variants import VARIANTS
+from iscm_torchrl.study.variants import VARIANTS, study_variants
 from iscm_torchrl.trainer.config_check import ConfigError, check_output_file, check_writable_dir
 
-FIG3 = ("DDPG", "DDPG-Enc", "ICM", "ICM-PR", "ISCM", "ISCM-PR")
+FIG3 = ("DDPG", "DDPG-Enc", "ICM", "ICM-PR", "ISCM", "ISCM-PR", "ICM-Random-PR")
 FIG4 = ("ISCM", "ISCM-PR", "ISCM/Reg", "ISCM/Reg-PR")
 
 
-def round1_sections() -> list[str]:
-    """Round 1's tables (``docs/round1/results.md``, as they were), headings one level down."""
-    if not ROUND1.exists():
-        return ["(docs/round1/results.md is missing)"]
-    text = ROUND1.read_text().split("\n## ")[1:]
+@dataclass(frozen=True)
+class Round:
+    """An earlier study round that a page puts beside its own: its ``name``, what was different
+    then (``before``), its results ``page`` (from the repository's root) and a paragraph ``about``
+    it (``{rel}``: the link to its page from the page being made)."""
+
+    name: str
+    before: str
+    page: str
+    about: str
+
+
+REPO = Path(__file__).resolve().parents[2]
+ROUND1 = Round("round 1", "before the fidelity fixes", "docs/round1/results.md",
+               "The first study (3 seeds, 10,000 fine-tuning frames, the agent of the paper's text and URLB "
+               "rather than of its code), its numbers as they were; its runs are gone, its page and figures "
+               "are in [docs/round1/]({rel}).")
+ROUND2 = Round("round 2", "before the arm went where the action says", "docs/results.md",
+               "The second study (5 seeds, 20,000 fine-tuning frames, the paper code's agent; its arm's IK held "
+               "still on reachable targets and its tool moved about ten times faster than the real arm's), its "
+               "numbers as they are on its page [docs/results.md]({rel}); its runs' files are in `results/study/`.")
+PREVIOUS = {"round3": ROUND2}  # the round each preset's page stands beside; any other preset: round 1
+
+
+def previous_sections(previous: Round) -> list[str]:
+    """The previous round's tables (its page's fine-tuning, pre-training and claims sections, as they
+    are), headings one level down."""
+    page = REPO / previous.page
+    if not page.exists():
+        return [f"({previous.page} is missing)"]
+    text = page.read_text().split("\n## ")[1:]
     keep = [sec for sec in text if sec.startswith(("Fine-tuning", "Pre-training", "The paper's claims"))]
     return [line for sec in keep for line in ("### " + sec.strip()).splitlines() + [""]]
 
@@ -85,12 +114,13 @@ def _heading(study: Study, command: str) -> list[str]:
         lines.append(f"- Scale: {preset.get('pretrain_frames')} pre-training and {preset.get('finetune_frames')} "
                      f"fine-tuning frames a run, `{preset.get('encoder')}` encoder, batch {preset.get('batch_size')} "
                      "(the paper: 200K and 30K frames, 4 seeds, the 39,200-feature encoder).")
-    finished = sum(len(study.finished(*VARIANTS[v])) for v in VARIANTS)
-    expected = len(VARIANTS) * study.seeds()
+    variants = study_variants(study.runs)
+    finished = sum(len(study.finished(*VARIANTS[v])) for v in variants)
+    expected = len(variants) * study.seeds()
     status = ("complete" if finished == expected else
               "in progress: the numbers below will change as runs finish (the study command resumes it)")
     lines += ["", f"Study {status}. Variant runs finished: {finished} of {expected} (" + ", ".join(
-        f"{v} {len(study.finished(*VARIANTS[v]))}" for v in VARIANTS) + ").", ""]
+        f"{v} {len(study.finished(*VARIANTS[v]))}" for v in variants) + ").", ""]
     return lines
 
 
@@ -133,19 +163,19 @@ def _exploration_section(explore: dict) -> list[str]:
     return lines
 
 
-def _claims_section(variants: dict, explore: dict) -> list[str]:
-    """The claims table: each claim's numbers and verdict beside round 1's."""
+def _claims_section(variants: dict, explore: dict, previous: Round) -> list[str]:
+    """The claims table: each claim's numbers and verdict beside the previous round's."""
     lines = ["", "## The paper's claims at this scale", "",
              "Each claim, the difference it rests on (mean ± half-width of the 95% Welch interval), the "
              "probability of improvement P(first > second) over seeds with its 95% stratified-bootstrap "
-             "interval (0.5: no difference), this round's verdict (from the Welch interval), round 1's "
-             "(before the fidelity fixes) and whether the verdict changed. *Not shown* means the seeds do not "
+             f"interval (0.5: no difference), this round's verdict (from the Welch interval), {previous.name}'s "
+             f"({previous.before}) and whether the verdict changed. *Not shown* means the seeds do not "
              "separate the two sides.", ""]
-    before = round1_verdicts()
-    rows = [[*c, before.get(c[0], "not checked"), verdict_changed(c[3], before.get(c[0]))]
+    before = previous_verdicts(REPO / previous.page)
+    rows = [[*c, before.get(c[0], "not checked"), verdict_changed(c[3], before.get(c[0]), previous.name)]
             for c in claims(variants, explore)]
-    lines += markdown_table(["claim", "numbers (Welch)", "P(improvement)", "verdict", "round 1 verdict", "changed"],
-                            rows, "no claim has both its sides finished yet", numeric_from=6)
+    lines += markdown_table(["claim", "numbers (Welch)", "P(improvement)", "verdict", f"{previous.name} verdict",
+                             "changed"], rows, "no claim has both its sides finished yet", numeric_from=6)
     return lines
 
 
@@ -166,37 +196,39 @@ def _diagnostics_section(study: Study) -> list[str]:
     return lines
 
 
-def _round1_section() -> list[str]:
-    """Round 1's heading, what it was, and its tables."""
-    lines = ["", "## Round 1 (before the fidelity fixes)", "",
-             "The first study (3 seeds, 10,000 fine-tuning frames, the agent of the paper's text and URLB "
-             "rather than of its code), its numbers as they were; its runs are gone, its page and figures "
-             "are in [docs/round1/](round1/results.md).", ""]
-    return lines + round1_sections()
+def _previous_section(previous: Round, page: str) -> list[str]:
+    """The previous round's heading, what it was, and its tables (``page``: the folder of the page
+    being made, from the repository's root, where its links point from)."""
+    rel = os.path.relpath(REPO / previous.page, REPO / page)
+    lines = ["", f"## {previous.name.capitalize()} ({previous.before})", "", previous.about.format(rel=rel), ""]
+    return lines + previous_sections(previous)
 
 
-def results_markdown(study: Study, figures: list[str], figures_rel: str, command: str, notes: str = "") -> str:
-    """The text of ``results.md``: provenance, tables, claims, figure links (``figures_rel``:
-    the figures' folder relative to the document), ``notes`` (hand-written, verbatim) and round 1.
-    Nothing in it depends on when or where it is made, only on the runs."""
+def results_markdown(study: Study, figures: list[str], page: str, figures_rel: str, command: str,
+                     notes: str = "") -> str:
+    """The text of the results page in the folder ``page`` (from the repository's root: its link to
+    the previous round): provenance, tables, claims, figure links (``figures_rel``: the figures'
+    folder relative to the page), ``notes`` (hand-written, verbatim) and the previous round
+    (:data:`PREVIOUS`). Nothing in it depends on when or where it is made, only on the runs."""
+    previous = PREVIOUS.get(study.preset, ROUND1)
     variants, explore = variant_rows(study), exploration_rows(study)
     lines = _heading(study, command)
     lines += _finetune_section(variants)
     lines += _exploration_section(explore)
-    lines += _claims_section(variants, explore)
+    lines += _claims_section(variants, explore, previous)
     lines += _diagnostics_section(study)
     if notes:
         lines += ["", notes.strip()]
     lines += ["", "## Figures", ""]
     lines += [f"![{f}]({figures_rel}/{f})" for f in figures]
-    lines += _round1_section()
+    lines += _previous_section(previous, page)
     return "\n".join(lines).rstrip("\n") + "\n"
 
 
 def make_report(root: str | Path, preset: str, figures_dir: str | Path, results: str | Path, bins: int,
-                command: str, notes: str | Path | None = None) -> Path:
-    """Write the figures and ``results`` (with the hand-written ``notes`` file, if it exists);
-    returns the results path."""
+                command: str, notes: str | Path | None = None, page: str | Path = "docs") -> Path:
+    """Write the figures and ``results`` (with the hand-written ``notes`` file, if it exists; ``page``:
+    the page's folder in the repository, where its links point from); returns the results path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -228,20 +260,22 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
     figures_rel = os.path.relpath(figures_dir.resolve(), results.parent.resolve())  # links from the markdown
     notes_path = Path(notes) if notes else None
     text = notes_path.read_text() if notes_path is not None and notes_path.exists() else ""
-    results.write_text(results_markdown(study, figures, figures_rel, command, text))
+    results.write_text(results_markdown(study, figures, str(page), figures_rel, command, text))
     return results
 
 
 def run_report(cfg: DictConfig) -> None:
     """``python -m iscm_torchrl.report``: check ``cfg`` (configs/report.yaml; a bad value raises
     ConfigError naming it), then run and print what was done."""
-    command = f"python -m iscm_torchrl.report preset={cfg.preset.name}"
+    command = f"python -m iscm_torchrl.report preset={cfg.preset.name}" + (
+        "" if cfg.page == "docs" else f" page={cfg.page}")
     if cfg.bins < 1:
         raise ConfigError(f"bins must be a whole number of at least 1, got {cfg.bins!r}")
     check_writable_dir(Path(cfg.figures_dir), "figures_dir")
     check_output_file(Path(cfg.results), "results", make_folder=True)
     try:
-        path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, cfg.bins, command, cfg.notes)
+        path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, cfg.bins, command, cfg.notes,
+                           cfg.page)
     except FileNotFoundError as e:
         raise ConfigError(str(e)) from None
     print(f"wrote {path} and the figures in {cfg.figures_dir}")

@@ -17,7 +17,10 @@ from iscm_torchrl.study.rl_stats import iqm_interval
 from iscm_torchrl.study.runs import Study, auc, mean_ci, read_scalar
 from iscm_torchrl.study.variants import VARIANTS
 
-AGENT_LABELS = {"icm": "ICM", "iscm": "ISCM", "iscm_reg": "ISCM/Reg"}
+RANDOM_ACTIONS = "uniform random actions"
+
+# The curiosity agents' pre-training; the control's is uniform random actions (ICM's losses learn on them).
+AGENT_LABELS = {"icm": "ICM", "iscm": "ISCM", "iscm_reg": "ISCM/Reg", "icm_random": RANDOM_ACTIONS}
 EXPLORE = (("impacts", "impacts per episode"), ("cube_displacement", "cube displacement per episode (m)"),
            ("sound_fraction", "fraction of steps with sound"))
 
