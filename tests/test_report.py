@@ -140,6 +140,9 @@ def test_round3_page_has_the_control_the_random_anchor_and_round2_beside(tmp_pat
     impacts = claims_rows["Sec. IV: ICM interacts more with the objects than uniform random actions "
                           "(impacts per episode)"]
     assert impacts[1].startswith("impacts per episode, ICM - random: +3.000") and impacts[3].startswith("holds")
+    fig2 = next(ln for ln in lines if ln.startswith("| Fig. 2: ISCM collects more extrinsic reward during pre-training "
+                                                     "than uniform random actions |")).split(" | ")
+    assert fig2[1].startswith("mean pre-training episode return, ISCM - random: +0.800") and fig2[3].startswith("holds")
     control = claims_rows["Control: curiosity's data makes a better encoder than random data "
                           "(ICM-PR above ICM-Random-PR)"]
     assert control[3].startswith("holds")  # ICM-PR's returns sit 0.3 above the control's

@@ -114,6 +114,9 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str, str]]:
                   variants[b]["auc_train"], f"fine-tuning AUC return, {a} - {b}", expect="zero")
     for agent in ("ICM", "ISCM"):  # the anchor of every claim about interaction
         if agent in explore and RANDOM_ACTIONS in explore:
+            check(f"Fig. 2: {agent} collects more extrinsic reward during pre-training than {RANDOM_ACTIONS}",
+                  explore[agent]["extrinsic_return"], explore[RANDOM_ACTIONS]["extrinsic_return"],
+                  f"mean pre-training episode return, {agent} - random")
             for name, label in (("impacts", "impacts per episode"), ("cube_displacement", "cube displacement (m)")):
                 check(f"Sec. IV: {agent} interacts more with the objects than {RANDOM_ACTIONS} ({label})",
                       explore[agent][name], explore[RANDOM_ACTIONS][name], f"{label}, {agent} - random")

@@ -6,7 +6,7 @@ logs as each stage finishes; a run directory of :mod:`iscm_torchrl.study` has th
 writes, the same bytes from the same inputs:
 
 - ``fig2_pretrain_extrinsic.png``: extrinsic episode return monitored (never used) during
-  pre-training, ICM vs ISCM (the paper's Fig. 2);
+  pre-training, ICM vs ISCM (the paper's Fig. 2), and uniform random actions where the study has the control;
 - ``fig3_finetune.png``: fine-tuning episode return of DDPG, ICM, ICM-PR, ISCM, ISCM-PR (Fig. 3), and the
   control ICM-Random-PR where the study ran it;
 - ``fig4_discriminator_vs_regressor.png``: ISCM and ISCM-PR against ISCM/Reg and ISCM/Reg-PR (Fig. 4);
@@ -241,7 +241,7 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
     figures = []
     jobs = [
         ("fig2_pretrain_extrinsic.png", lambda p: figure_pretrain(
-            study, (("train/episode_reward", "extrinsic episode return (monitored)"),), ("icm", "iscm"),
+            study, (("train/episode_reward", "extrinsic episode return (monitored)"),), ("icm", "iscm", "icm_random"),
             "Fig. 2: extrinsic reward during pre-training", p, bins)),
         ("fig3_finetune.png", lambda p: figure_curves(study, FIG3, "Fig. 3: fine-tuning", p, bins)),
         ("fig4_discriminator_vs_regressor.png", lambda p: figure_curves(
