@@ -151,8 +151,11 @@ def test_round3_page_has_the_control_the_random_anchor_and_round2_beside(tmp_pat
     fig3 = next(ln for ln in lines if ln.startswith("| Fig. 3: ISCM above ICM |")).split(" | ")
     assert fig3[4] == round2["Fig. 3: ISCM above ICM"] != previous_verdicts(REPO / "docs" / "round1" / "results.md")[
         "Fig. 3: ISCM above ICM"]
-    assert "## Round 2 (before the arm went where the action says)" in text and "[docs/results.md](../results.md)" in text
+    assert "## Round 2 (before the arm went where the action says)" in text
+    assert "[docs/results.md](../results.md)" in text
     assert "### Fine-tuning" in text.split("## Round 2")[1]
+    # the diagnostics: the control's curiosity model and actor, not a property of random actions
+    assert "| ICM on uniform random actions (the control) | 3 |" in text.split("## Diagnostics")[1]
 
 
 def _rows(root):
@@ -220,6 +223,19 @@ def test_report_without_runs_is_a_one_line_error(tmp_path):
     r = subprocess.run([sys.executable, "-m", "iscm_torchrl.report", f"root={tmp_path}"], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 2 and "no finished runs" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_page_of_another_preset_is_not_overwritten(tmp_path):
+    """``report preset=round3`` where ``results`` holds round 2's page (the default page=docs): refused in
+    one line, exit code 2, the page as it was and no figure written."""
+    page = tmp_path / "docs" / "results.md"
+    page.parent.mkdir()
+    page.write_text("# Results: the paper's study at the `study` preset\n\nround 2\n")
+    r = subprocess.run([sys.executable, "-m", "iscm_torchrl.report", "preset=round3", f"page={tmp_path / 'docs'}"],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "holds the page of preset=study" in r.stderr and "page=docs/round3" in r.stderr
+    assert page.read_text().endswith("round 2\n") and not (tmp_path / "docs" / "figures").exists()
 
 
 def test_bands_are_bootstrap_intervals_inside_the_seeds_range(tmp_path):

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from iscm_torchrl.study.rl_stats import probability_of_improvement
-from iscm_torchrl.study.tables import RANDOM_ACTIONS, _interval
+from iscm_torchrl.study.tables import RANDOM_ACTIONS, fmt_interval
 
 CLAIM_PREFIXES = ("Fig.", "Sec.", "Control:")  # how a claims table's rows begin
 
@@ -89,7 +89,7 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str, str]]:
         seeds = [int(np.count_nonzero(~np.isnan(np.asarray(x, dtype=np.float64)))) for x in (a, b)]
         numbers = f"{label}: {diff:+.3f}" + ("" if np.isnan(half) else f" ± {half:.3f}") + \
             f" ({seeds[0]} vs {seeds[1]} seeds)"
-        out.append((text, numbers, _interval(*probability_of_improvement(a, b)), verdict(diff, half, expect)))
+        out.append((text, numbers, fmt_interval(*probability_of_improvement(a, b)), verdict(diff, half, expect)))
 
     if "ICM" in explore and "ISCM" in explore:
         check("Fig. 2: ISCM collects more extrinsic reward than ICM during pre-training",
@@ -127,12 +127,15 @@ def claims(variants: dict, explore: dict) -> list[tuple[str, str, str, str]]:
     return out
 
 
+def page_sections(page: Path) -> list[str]:
+    """A results page's ``## `` sections, each from its heading's text on (none where the page is missing)."""
+    return page.read_text().split("\n## ")[1:] if page.exists() else []
+
+
 def previous_verdicts(page: Path) -> dict[str, str]:
     """An earlier round's verdict for each claim, by the claim's text: the ``verdict`` column of the
     claims table in its page's own claims section (not the tables of the rounds it quotes)."""
-    if not page.exists():
-        return {}
-    section = next((s for s in page.read_text().split("\n## ") if s.startswith("The paper's claims")), "")
+    section = next((s for s in page_sections(page) if s.startswith("The paper's claims")), "")
     rows = [ln.strip("|").split(" | ") for ln in section.splitlines() if ln.startswith("| ")]
     if not rows or rows[0][0].strip() != "claim":
         return {}

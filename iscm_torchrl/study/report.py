@@ -37,15 +37,15 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from iscm_torchrl.study.claims import claims, previous_verdicts, verdict_changed
+from iscm_torchrl.study.claims import claims, page_sections, previous_verdicts, verdict_changed
 from iscm_torchrl.study.figures import figure_aggregate, figure_curves, figure_pretrain
 from iscm_torchrl.study.runs import Study
 from iscm_torchrl.study.tables import (
     AGENT_LABELS,
     EXPLORE,
-    _fmt,
     diagnostic_rows,
     exploration_rows,
+    fmt_mean_ci,
     iqm_rows,
     markdown_table,
     variant_rows,
@@ -55,6 +55,7 @@ from iscm_torchrl.trainer.config_check import ConfigError, check_output_file, ch
 
 FIG3 = ("DDPG", "DDPG-Enc", "ICM", "ICM-PR", "ISCM", "ISCM-PR", "ICM-Random-PR")
 FIG4 = ("ISCM", "ISCM-PR", "ISCM/Reg", "ISCM/Reg-PR")
+TITLE = "# Results: the paper's study at the `{}` preset"
 
 
 @dataclass(frozen=True)
@@ -87,8 +88,7 @@ def previous_sections(previous: Round) -> list[str]:
     page = REPO / previous.page
     if not page.exists():
         return [f"({previous.page} is missing)"]
-    text = page.read_text().split("\n## ")[1:]
-    keep = [sec for sec in text if sec.startswith(("Fine-tuning", "Pre-training", "The paper's claims"))]
+    keep = [sec for sec in page_sections(page) if sec.startswith(("Fine-tuning", "Pre-training", "The paper's claims"))]
     return [line for sec in keep for line in ("### " + sec.strip()).splitlines() + [""]]
 
 
@@ -103,7 +103,7 @@ def _heading(study: Study, command: str) -> list[str]:
 
         preset = OmegaConf.to_container(OmegaConf.load(cfg_path)).get("preset", {})
     lines = [
-        "# Results: the paper's study at the `%s` preset" % study.preset, "",
+        TITLE.format(study.preset), "",
         f"Made by `{command}` from the runs' files in `{study.root / study.preset}` (committed: a clone "
         "rebuilds this page and its figures byte for byte), which the study command below made.", "",
         "```", f"python -m iscm_torchrl.study preset={study.preset} seeds={study.seeds()}", command, "```", "",
@@ -114,7 +114,7 @@ def _heading(study: Study, command: str) -> list[str]:
         lines.append(f"- Scale: {preset.get('pretrain_frames')} pre-training and {preset.get('finetune_frames')} "
                      f"fine-tuning frames a run, `{preset.get('encoder')}` encoder, batch {preset.get('batch_size')} "
                      "(the paper: 200K and 30K frames, 4 seeds, the 39,200-feature encoder).")
-    variants = study_variants(study.runs)
+    variants = study_variants(study.agents())
     finished = sum(len(study.finished(*VARIANTS[v])) for v in variants)
     expected = len(variants) * study.seeds()
     status = ("complete" if finished == expected else
@@ -131,8 +131,9 @@ def _finetune_section(variants: dict) -> list[str]:
              "evaluation (deterministic policy); *AUC*: the area under the return curve divided by the "
              "frames (the curve's mean height; eval: the evaluations, train: the training episodes); "
              "*train success*: fraction of training episodes that succeeded.", ""]
-    rows = [[v, str(len(m["final_return"])), _fmt(m["final_return"]), _fmt(m["final_success"]), _fmt(m["auc_eval"]),
-             _fmt(m["auc_train"]), _fmt(m["train_success"])] for v, m in variants.items()]
+    rows = [[v, str(len(m["final_return"])), fmt_mean_ci(m["final_return"]), fmt_mean_ci(m["final_success"]),
+             fmt_mean_ci(m["auc_eval"]), fmt_mean_ci(m["auc_train"]), fmt_mean_ci(m["train_success"])]
+            for v, m in variants.items()]
     header = ["variant", "seeds", "final return", "final success", "AUC return (eval)", "AUC return (train)",
               "train success"]
     lines += markdown_table(header, rows, "no fine-tuning run has finished yet")
@@ -149,9 +150,9 @@ def _exploration_section(explore: dict) -> list[str]:
              "Per seed the mean over its pre-training episodes, then mean ± 95% CI over seeds. *Impacts*: "
              "(step, cube) pairs with an impact; *displacement*: summed xy distance of the cubes from their "
              "start at the episode's end (m); *sound*: fraction of steps with a sound event.", ""]
-    rows = [[a, str(len(m["episodes"])), _fmt(m["episodes"], 0), _fmt(m["extrinsic_return"], 3),
-             _fmt(m["successes_per_100"], 1), _fmt(m["impacts"]), _fmt(m["cube_displacement"], 3),
-             _fmt(m["sound_fraction"], 3)] for a, m in explore.items()]
+    rows = [[a, str(len(m["episodes"])), fmt_mean_ci(m["episodes"], 0), fmt_mean_ci(m["extrinsic_return"], 3),
+             fmt_mean_ci(m["successes_per_100"], 1), fmt_mean_ci(m["impacts"]), fmt_mean_ci(m["cube_displacement"], 3),
+             fmt_mean_ci(m["sound_fraction"], 3)] for a, m in explore.items()]
     header = ["agent", "seeds", "episodes", "extrinsic return", "successes per 100 episodes", "impacts",
               "displacement (m)", "sound"]
     lines += markdown_table(header, rows, "no pre-training run has finished yet")
@@ -264,6 +265,16 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
     return results
 
 
+def check_same_preset(results: Path, preset: str) -> None:
+    """Raise ConfigError where ``results`` holds another preset's page (round 2's docs/results.md is not
+    overwritten by round 3's report: ``page=docs/round3``)."""
+    head, _, tail = TITLE.partition("{}")
+    first = results.read_text().split("\n", 1)[0] if results.is_file() else ""
+    if first.startswith(head) and first.endswith(tail) and first != TITLE.format(preset):
+        raise ConfigError(f"results {results} holds the page of preset={first[len(head):-len(tail)]}; pass "
+                          f"page=docs/{preset} (or results=<file>) for preset={preset}")
+
+
 def run_report(cfg: DictConfig) -> None:
     """``python -m iscm_torchrl.report``: check ``cfg`` (configs/report.yaml; a bad value raises
     ConfigError naming it), then run and print what was done."""
@@ -273,6 +284,7 @@ def run_report(cfg: DictConfig) -> None:
         raise ConfigError(f"bins must be a whole number of at least 1, got {cfg.bins!r}")
     check_writable_dir(Path(cfg.figures_dir), "figures_dir")
     check_output_file(Path(cfg.results), "results", make_folder=True)
+    check_same_preset(Path(cfg.results), cfg.preset.name)
     try:
         path = make_report(cfg.root, cfg.preset.name, cfg.figures_dir, cfg.results, cfg.bins, command, cfg.notes,
                            cfg.page)

@@ -12,7 +12,8 @@ committed stage by stage goes on from a fresh clone.
 The seven variants of the paper (Table I, Figs. 3 and 4) come from four trainer runs a seed:
 ``ddpg`` fine-tunes from scratch with its random encoder frozen (the reference), ``ddpg_enc``
 (not one of the paper's) with the encoder trained by the critic (URLB's DDPG), and each curiosity
-agent pre-trains once and fine-tunes twice, ``init=full`` and ``init=pr`` (:data:`~iscm_torchrl.study.variants.VARIANTS`). The
+agent pre-trains once and fine-tunes twice, ``init=full`` and ``init=pr``
+(:data:`~iscm_torchrl.study.variants.VARIANTS`). The
 control ``icm_random`` (``agents=[...,icm_random]``) pre-trains ICM's losses on uniform random
 actions and fine-tunes from its encoder alone.
 """

@@ -105,6 +105,13 @@ class Study:
                   if a.startswith("seed=")]
         return max(sweeps) if sweeps else 1 + max(seed for runs in self.runs.values() for seed in runs)
 
+    def agents(self) -> set[str]:
+        """The study's agents: those of the ``agent=`` sweeps that started its runs (``provenance.json``),
+        and those with runs."""
+        swept = {name for start in self.starts() for a in start.get("argv", []) if a.startswith("agent=")
+                 for name in a[6:].split(",")}
+        return swept | set(self.runs)
+
     def frames(self, stage: str) -> int:
         """The stage's frame count (from any finished run's summary)."""
         for agent in AGENT_STAGES:

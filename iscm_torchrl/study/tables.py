@@ -3,7 +3,7 @@
 Per fine-tuning variant (:func:`variant_rows`) and per curiosity agent's pre-training
 (:func:`exploration_rows`), one value a seed of each statistic; their interquartile means with
 stratified-bootstrap intervals (:func:`iqm_rows`); the fidelity diagnostics' rows
-(:func:`diagnostic_rows`); the number formats (:func:`_fmt`: mean ± 95% CI, :func:`_interval`:
+(:func:`diagnostic_rows`); the number formats (:func:`fmt_mean_ci`: mean ± 95% CI, :func:`fmt_interval`:
 point [low, high]) and :func:`markdown_table`, which the benchmarks' output also uses.
 """
 
@@ -18,6 +18,7 @@ from iscm_torchrl.study.runs import Study, auc, mean_ci, read_scalar
 from iscm_torchrl.study.variants import VARIANTS
 
 RANDOM_ACTIONS = "uniform random actions"
+CONTROL_LABEL = "ICM on uniform random actions (the control)"
 
 # The curiosity agents' pre-training; the control's is uniform random actions (ICM's losses learn on them).
 AGENT_LABELS = {"icm": "ICM", "iscm": "ISCM", "iscm_reg": "ISCM/Reg", "icm_random": RANDOM_ACTIONS}
@@ -68,14 +69,16 @@ def exploration_rows(study: Study) -> dict[str, dict[str, list[float]]]:
     return rows
 
 
-def _fmt(values: list[float], digits: int = 2) -> str:
+def fmt_mean_ci(values: list[float], digits: int = 2) -> str:
+    """``mean ± half-width`` of the 95% Student-t interval over seeds (the mean alone with one seed)."""
     m, h = mean_ci(values)
     if np.isnan(m):
         return "n/a"
     return f"{m:.{digits}f}" if np.isnan(h) else f"{m:.{digits}f} ± {h:.{digits}f}"
 
 
-def _interval(point: float, low: float, high: float, digits: int = 2) -> str:
+def fmt_interval(point: float, low: float, high: float, digits: int = 2) -> str:
+    """``point [low, high]`` (the point alone where there is no interval)."""
     if np.isnan(point):
         return "n/a"
     return f"{point:.{digits}f}" + ("" if np.isnan(low) else f" [{low:.{digits}f}, {high:.{digits}f}]")
@@ -85,7 +88,8 @@ def iqm_rows(rows: dict, keys: tuple[str, ...] = ("auc_eval", "auc_train", "fina
              digits: tuple[int, ...] = (2, 2, 2)) -> list[list[str]]:
     """Per variant (or agent) of ``rows``: its seeds and the IQM [95% stratified-bootstrap interval]
     of each statistic in ``keys`` (one value a seed), with ``digits`` decimals each."""
-    return [[v, str(len(m[keys[0]])), *(_interval(*iqm_interval(m[k]), d) for k, d in zip(keys, digits, strict=True))]
+    return [[v, str(len(m[keys[0]])),
+             *(fmt_interval(*iqm_interval(m[k]), d) for k, d in zip(keys, digits, strict=True))]
             for v, m in rows.items()]
 
 
@@ -107,7 +111,8 @@ def diagnostic_rows(study: Study) -> tuple[list[list[str]], list[list[str]]]:
             sound = [_mean_over(read_scalar(r, "pretrain", "train/intrinsic_reward_sound")) for r in runs]
             silent = [_mean_over(read_scalar(r, "pretrain", "train/intrinsic_reward_silent")) for r in runs]
             sat = [_mean_over(read_scalar(r, "pretrain", "train/action_saturation")) for r in runs]
-            pre.append([label, str(len(sound)), _fmt(sound, 3), _fmt(silent, 3), _fmt(sat, 3)])
+            label = CONTROL_LABEL if label == RANDOM_ACTIONS else label  # the model's numbers, not the actions'
+            pre.append([label, str(len(sound)), fmt_mean_ci(sound, 3), fmt_mean_ci(silent, 3), fmt_mean_ci(sat, 3)])
     fine = []
     for variant, (agent, stage) in VARIANTS.items():
         runs = study.finished(agent, stage).values()
@@ -119,8 +124,8 @@ def diagnostic_rows(study: Study) -> tuple[list[list[str]], list[list[str]]]:
         end = [c[-1, 1] if len(c) else float("nan") for c in (read_scalar(r, stage, "train/q_value") for r in runs)]
         sat = [read_scalar(r, stage, "train/action_saturation") for r in runs]
         first = [_mean_over(c, stop=c[0, 0] + 1000) if len(c) else float("nan") for c in sat]
-        fine.append([variant, str(len(q)), _fmt(start, 3), _fmt(later, 3), _fmt(end, 3), _fmt(first, 3),
-                     _fmt([_mean_over(c) for c in sat], 3)])
+        fine.append([variant, str(len(q)), fmt_mean_ci(start, 3), fmt_mean_ci(later, 3), fmt_mean_ci(end, 3),
+                     fmt_mean_ci(first, 3), fmt_mean_ci([_mean_over(c) for c in sat], 3)])
     return pre, fine
 
 

@@ -41,6 +41,12 @@ REPLAY_KEYS = ("pixels", "action", "spectrogram", ("next", "pixels"), ("next", "
                ("next", "done"), ("next", "terminated"), ("next", "truncated"))
 
 
+def checkpoint_paths(run_dir: Path, stage: str) -> tuple[Path, Path]:
+    """A stage's periodic checkpoint and its final one: ``checkpoints/<stage>.pt``, ``<stage>_final.pt``."""
+    ckpt = run_dir / "checkpoints" / f"{stage}.pt"
+    return ckpt, ckpt.with_name(f"{stage}_final.pt")
+
+
 @dataclass
 class Stage:
     """A stage's live parts and counters (``frames``, ``updates``, ``evals``: (frames, return,
@@ -70,11 +76,11 @@ class Stage:
 
     @property
     def ckpt_path(self) -> Path:
-        return self.run_dir / "checkpoints" / f"{self.name}.pt"
+        return checkpoint_paths(self.run_dir, self.name)[0]
 
     @property
     def final_path(self) -> Path:
-        return self.run_dir / "checkpoints" / f"{self.name}_final.pt"
+        return checkpoint_paths(self.run_dir, self.name)[1]
 
     def log(self, name: str, value: float) -> None:
         for logger in self.loggers:
@@ -95,7 +101,7 @@ class Stage:
 
 def run_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | None) -> dict[str, Any]:
     """Pre-train or fine-tune one model; returns its summary. Resumes from its checkpoint."""
-    final_path = run_dir / "checkpoints" / f"{stage}_final.pt"
+    _, final_path = checkpoint_paths(run_dir, stage)
     if final_path.exists():  # done in an earlier run
         return checkpoint.load(final_path)["summary"]
     st = build_stage(cfg, run_dir, stage, snapshot)
@@ -139,7 +145,7 @@ def build_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | Non
                             target_critic=target_critic, precision=resolve_precision(p.precision, env.device),
                             radam=p.radam, update_steps=p.update_steps, critic_regression=p.critic_regression,
                             compile_frozen_encoder=p.compile_frozen_encoder, seed=seed)
-    ckpt_path = run_dir / "checkpoints" / f"{stage}.pt"
+    ckpt_path, _ = checkpoint_paths(run_dir, stage)
     if not (cfg.resume and ckpt_path.exists()):  # a fresh start: no transitions of an earlier start
         shutil.rmtree(checkpoint.replay_dir(ckpt_path), ignore_errors=True)
     rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1,
