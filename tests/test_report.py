@@ -133,6 +133,8 @@ def test_round3_page_has_the_control_the_random_anchor_and_round2_beside(tmp_pat
     text = make_report(root, "round3", out / "figures", out / "results.md", bins=4, command="report",
                        page="docs/round3").read_text()
     lines = text.splitlines()
+    for name in ("fig2_pretrain_extrinsic", "fig3_finetune", "fig5_exploration"):  # each with the control's curve
+        assert f"](figures/{name}.png)" in text
     assert "Variant runs finished: 18 of 27" in text and "ICM-Random-PR 3)." in text  # 8 variants + the control
     row = [c.strip() for c in next(ln for ln in lines if ln.startswith("| uniform random actions |")).split("|")]
     assert row[2] == "3" and row[6].startswith("-7.00 ±")  # impacts: 10 * level + seed, seeds 0-2
