@@ -29,6 +29,7 @@ import sys
 import time
 from pathlib import Path
 
+import matplotlib
 import pytest
 import yaml
 
@@ -97,8 +98,8 @@ def test_every_readme_command_has_a_test():
     covered = [c for group in groups for c in group]
     assert sorted(covered) == sorted(COMMANDS), f"README commands no test runs: {set(COMMANDS) - set(covered)}"
     # The README's commands as this module expects them (one of each, three trainer runs).
-    assert all(len(g) == 1 for g in (SETUP, PYTEST, PIP, SWEEP, SLURM, SLURM_LOCAL, STUDY, REPORT, RECORD,
-                                      PROBE))
+    assert all(len(g) == 1 for g in (SETUP, PYTEST, PIP, SWEEP, SLURM, SLURM_LOCAL, STUDY, RECORD, PROBE))
+    assert len(REPORT) == 2 and sum("page=" in c for c in REPORT) == 1  # round 2's page, and round 3's
     assert len(TRAIN) == 3 and ".venv/bin/python -m iscm_torchrl.train preset=smoke" in TRAIN
 
 
@@ -315,7 +316,7 @@ def test_report_command(study_root):
     """``report preset=<the study's>`` at the smoke preset: the README's outputs, docs/results.md and
     docs/figures/, in the scratch root, from the study's results/."""
     root, _ = study_root
-    (command,) = REPORT
+    (command,) = [c for c in REPORT if "page=" not in c]
     assert "docs/results.md and docs/figures/" in README[README.index(command):].splitlines()[0]
     r = run(edit(command, preset="smoke"), root)
     assert "wrote docs/results.md" in r.stdout
@@ -323,6 +324,24 @@ def test_report_command(study_root):
     assert "python -m iscm_torchrl.report preset=smoke" in text and "ISCM" in text
     figures = sorted(p.name for p in (root / "docs/figures").glob("*.png"))
     assert figures and all(f"figures/{name}" in text for name in figures)
+
+
+def test_round3_report_command_rebuilds_the_committed_round3_page(tmp_path):
+    """``report preset=round3 page=docs/round3`` from the committed results/round3/: the same bytes as the
+    committed docs/round3/results.md and its figures (a results/round3 commit without its rebuilt page
+    fails here); written to a scratch folder (results=, figures_dir=), the page's links as in docs/round3."""
+    (command,) = [c for c in REPORT if "page=" in c]
+    page = REPO / value(command, "page")
+    out = tmp_path / "round3"
+    run(edit(command, results=str(out / "results.md"), figures_dir=str(out / "figures")), REPO)
+    assert (out / "results.md").read_text() == (page / "results.md").read_text()
+    assert "# Results: the paper's study at the `round3` preset" in (page / "results.md").read_text()
+    made = sorted(p.name for p in (out / "figures").iterdir())
+    assert made and made == sorted(p.name for p in (page / "figures").iterdir())
+    for name in made:  # matplotlib names itself in a PNG: compare where it drew the committed ones
+        committed = (page / "figures" / name).read_bytes()
+        if f"Matplotlib version{matplotlib.__version__}".encode() in committed:
+            assert (out / "figures" / name).read_bytes() == committed, name
 
 
 def test_record_command(study_root):

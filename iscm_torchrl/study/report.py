@@ -50,8 +50,8 @@ from iscm_torchrl.study.tables import (
     markdown_table,
     variant_rows,
 )
-from iscm_torchrl.study.variants import VARIANTS, study_variants
-from iscm_torchrl.trainer.config_check import ConfigError, check_output_file, check_writable_dir
+from iscm_torchrl.study.variants import AGENT_STAGES, VARIANTS, study_variants
+from iscm_torchrl.trainer.config_check import CONFIG_DIR, ConfigError, check_output_file, check_writable_dir
 
 FIG3 = ("DDPG", "DDPG-Enc", "ICM", "ICM-PR", "ISCM", "ISCM-PR", "ICM-Random-PR")
 FIG4 = ("ISCM", "ISCM-PR", "ISCM/Reg", "ISCM/Reg-PR")
@@ -92,6 +92,15 @@ def previous_sections(previous: Round) -> list[str]:
     return [line for sec in keep for line in ("### " + sec.strip()).splitlines() + [""]]
 
 
+def _agents_override(study: Study) -> str:
+    """`` 'agents=[...]'`` where the study's sweep had other agents than the study command's default."""
+    from omegaconf import OmegaConf
+
+    default = list(OmegaConf.load(CONFIG_DIR / "study.yaml").agents)
+    agents = [a for a in AGENT_STAGES if a in study.agents()]
+    return "" if agents == default else f" 'agents=[{','.join(agents)}]'"
+
+
 def _heading(study: Study, command: str) -> list[str]:
     """The page's title, the commands that made it, the runs' commits and machines, the scale and
     how far the study is."""
@@ -106,7 +115,8 @@ def _heading(study: Study, command: str) -> list[str]:
         TITLE.format(study.preset), "",
         f"Made by `{command}` from the runs' files in `{study.root / study.preset}` (committed: a clone "
         "rebuilds this page and its figures byte for byte), which the study command below made.", "",
-        "```", f"python -m iscm_torchrl.study preset={study.preset} seeds={study.seeds()}", command, "```", "",
+        "```", f"python -m iscm_torchrl.study preset={study.preset} seeds={study.seeds()}{_agents_override(study)}",
+        command, "```", "",
         "- Runs made by commit(s): " + (", ".join(f"`{c}`" for c in sorted(commits)) or "not recorded"),
         "- Machine(s): " + ("; ".join(sorted(machines)) or "not recorded"),
     ]
