@@ -25,16 +25,20 @@ Per row: updates per second, the update's FLOPs (convolutions and matrix product
 backward, counted with the formulas of torch's flop registry, those of ``FlopCounterMode``; the
 optimizer steps and elementwise work are not counted), its GFLOP/s, and that rate as a fraction of
 this machine's own matrix-product rate in the row's precision (a ``--matmul-size`` square
-``torch.mm``, 2048 by default, in each precision the rows use, measured in the same run, best of
-``--repeats``); and the speed over the plain fp32 update. Targets: ``cpu preset`` at 60% or more of
+``torch.mm``, 2048 by default, in each precision the rows use, timed once in every round beside the
+rows and the best of the ``--repeats`` rounds taken); and the speed over the plain fp32 update. Targets: ``cpu preset`` at 60% or more of
 the matmul rate of its precision (issue 36); ``TorchRL fp32`` at 0.9x or more of plain fp32 (the
 composition costs under 10%). Then the profile of the cpu preset's ISCM update: its ten kernels
-(ATen operators) with the most time of their own on the CPU, per update.
+(ATen operators) with the most time of their own on the CPU, per update; and that update's matrix
+products, each timed alone in its own shapes, strides and dtype (what those shapes run at outside the
+update, against the big product's rate: the limit the update's products have on this CPU), the ten
+with the most time an update and a line for all of them.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import copy
 import time
 
@@ -74,29 +78,30 @@ def plain_batch(td: TensorDict) -> dict[str, torch.Tensor]:
             "reward": td["next", "reward"], "steps": td["steps_to_next_obs"], "spectrogram": td["spectrogram"]}
 
 
-def _rate(update, batch, n: int) -> float:
+def _rate(update, batch, n: int, repeats: int = 1) -> float:
+    """Calls a second of ``update(batch)``: the best of ``repeats`` timings of ``n`` calls, after one untimed."""
     update(batch)  # warm-up
-    _sync(batch)
-    t = time.perf_counter()
-    for _ in range(n):
-        update(batch)
-    _sync(batch)
-    return n / (time.perf_counter() - t)
-
-
-def matmul_rate(dtype: torch.dtype, device: str, repeats: int, n: int = 2048) -> float:
-    """GFLOP/s of an ``n`` x ``n`` matrix product in ``dtype``, best of ``repeats`` timings of 10."""
-    a, b = (torch.randn(n, n, device=device).to(dtype) for _ in range(2))
-    torch.mm(a, b)
     best = 0.0
     for _ in range(repeats):
-        _sync(None)
+        _sync(batch)
         t = time.perf_counter()
-        for _ in range(10):
-            torch.mm(a, b)
-        _sync(None)
-        best = max(best, 10 * 2 * n**3 / (time.perf_counter() - t) / 1e9)
+        for _ in range(n):
+            update(batch)
+        _sync(batch)
+        best = max(best, n / (time.perf_counter() - t))
     return best
+
+
+def matmul_rate(dtype: torch.dtype, device: str, n: int = 2048) -> float:
+    """GFLOP/s of an ``n`` x ``n`` matrix product in ``dtype``: one timing of 10 products, after one untimed."""
+    a, b = (torch.randn(n, n, device=device).to(dtype) for _ in range(2))
+    torch.mm(a, b)
+    _sync(None)
+    t = time.perf_counter()
+    for _ in range(10):
+        torch.mm(a, b)
+    _sync(None)
+    return 10 * 2 * n**3 / (time.perf_counter() - t) / 1e9
 
 
 class FlopCount(TorchDispatchMode):
@@ -136,6 +141,47 @@ def top_kernels(update, batch, n: int, rows: int = 10) -> list[list[str]]:
              f"{e.self_cpu_time_total / total:.0%}"] for e in events[:rows]]
 
 
+class ProductShapes(TorchDispatchMode):
+    """Counts the matrix products (``mm``, ``addmm``) an update calls, by operator, operand shapes,
+    strides and dtype."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls = collections.Counter()
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        name = str(func._overloadpacket)
+        if name in ("aten.mm", "aten.addmm"):
+            x, y = args[-2:] if name == "aten.addmm" else args[:2]
+            self.calls[(name, tuple(x.shape), tuple(y.shape), x.stride(), y.stride(), x.dtype)] += 1
+        return func(*args, **(kwargs or {}))
+
+
+def product_rates(update, batch, repeats: int, peak: dict[str, float], rows: int = 10
+                  ) -> tuple[list[list[str]], str]:
+    """Each matrix product of one ``update`` call timed alone (its shapes, strides and dtype, best of
+    ``repeats`` x 20): the ``rows`` with the most time a call of the update, and a line for all of them."""
+    with ProductShapes() as recorder:
+        update(batch)
+    timed, total_flop, total_s = [], 0, 0.0
+    for (name, xs, ys, xst, yst, dtype), calls in recorder.calls.items():
+        x, y = (torch.empty_strided(shape, stride, dtype=dtype).normal_() for shape, stride in ((xs, xst), (ys, yst)))
+        bias = torch.randn(ys[1], dtype=dtype)
+        product = (lambda: torch.addmm(bias, x, y)) if name == "aten.addmm" else (lambda: torch.mm(x, y))
+        seconds = 1 / _rate(lambda _: product(), None, 20, repeats)
+        flop = 2 * xs[0] * xs[1] * ys[1]
+        precision = "bf16" if dtype == torch.bfloat16 else "fp32"
+        total_flop, total_s = total_flop + flop * calls, total_s + seconds * calls
+        timed.append((seconds * calls, [f"{name[5:]} {xs[0]}x{xs[1]} @ {ys[0]}x{ys[1]}"
+                                        + (" (transposed)" if yst[0] == 1 and ys[0] > 1 else ""), f"{calls}",
+                                        f"{seconds * calls * 1000:.2f}", f"{flop / seconds / 1e9:.0f}",
+                                        f"{flop / seconds / 1e9 / peak[precision]:.0%} of {precision}"]))
+    timed.sort(key=lambda t: t[0], reverse=True)
+    summary = (f"all {len(timed)} shapes, {sum(recorder.calls.values())} calls: {total_flop / 1e9:.2f} GFLOP in "
+               f"{total_s * 1000:.1f} ms timed alone, {total_flop / total_s / 1e9:.0f} GFLOP/s")
+    return [row for _, row in timed[:rows]], summary
+
+
 def _sync(batch) -> None:
     if torch.cuda.is_available():
         torch.cuda.synchronize()
@@ -155,9 +201,13 @@ def main() -> None:
     args = parser.parse_args()
     batch = make_batch(args.batch, device=args.device)
     preset_precision = resolve_precision(cpu.precision, args.device)
-    peak = {name: matmul_rate(dtype, args.device, args.repeats, args.matmul_size)
-            for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16)) if name in ("fp32", preset_precision)}
-    rows, profiled = [], None
+    dtypes = {name: dtype for name, dtype in (("fp32", torch.float32), ("bf16", torch.bfloat16))
+              if name in ("fp32", preset_precision)}
+    # The matmul is timed in every round beside the updates and its best taken, so that the rate the
+    # rows are set against comes from the same machine states as theirs (one timing at the start
+    # read 120 and 173 GFLOP/s in two runs minutes apart on one machine).
+    matmul = {name: [] for name in dtypes}
+    measured, profiled = [], None
     for agent, cls in (("ISCM+DDPG", ISCMLoss), ("ICM+DDPG", ICMLoss), ("fine-tuning", None)):
         torch.manual_seed(0)
         modules = make_agent_modules(A, args.encoder, hidden=args.hidden)
@@ -191,21 +241,23 @@ def main() -> None:
             flops[name] = update_flops(*updates[eager[(precision, radam)] if compiled else name][:2])
         rates = {name: [] for name in updates}
         for _ in range(args.repeats):
+            for name, dtype in dtypes.items():
+                matmul[name].append(matmul_rate(dtype, args.device, args.matmul_size))
             for name, (update, data, _) in updates.items():
                 rates[name].append(_rate(update, data, args.updates))
         base = max(rates["plain PyTorch fp32"])
-        for name, r in rates.items():
-            gflops = flops[name] / 1e9 * max(r)
-            precision = updates[name][2]
-            rows.append([f"{name}, {agent}", f"{max(r):.2f}", f"{1000 / max(r):.0f}",
-                         f"{flops[name] / 1e9:.1f}", f"{gflops:.0f}", f"{gflops / peak[precision]:.0%} of {precision}",
-                         f"{max(r) / base:.2f}x"])
+        measured += [(f"{name}, {agent}", max(r), flops[name], updates[name][2], base) for name, r in rates.items()]
         if cls is ISCMLoss:
             profiled = updates[settings[preset]][:2]
+    peak = {name: max(rates) for name, rates in matmul.items()}
+    rows = [[name, f"{rate:.2f}", f"{1000 / rate:.0f}", f"{flops / 1e9:.1f}", f"{flops / 1e9 * rate:.0f}",
+             f"{flops / 1e9 * rate / peak[precision]:.0%} of {precision}", f"{rate / base:.2f}x"]
+            for name, rate, flops, precision, base in measured]
     print_table(f"encoder {args.encoder}, hidden {args.hidden}, batch {args.batch}, device {args.device}, "
                 f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.updates} updates; "
-                f"matmul {args.matmul_size}x{args.matmul_size}: "
-                + ", ".join(f"{name} {rate:.0f} GFLOP/s" for name, rate in peak.items()),
+                f"matmul {args.matmul_size}x{args.matmul_size}, best of its {len(next(iter(matmul.values())))} "
+                "timings beside the rows: "
+                + ", ".join(f"{name} {rate:.0f} GFLOP/s (lowest {min(matmul[name]):.0f})" for name, rate in peak.items()),
                 ["update", "updates/s", "ms/update", "GFLOP/update", "GFLOP/s", "of matmul rate", "vs plain fp32"],
                 rows)
     print()
@@ -213,6 +265,10 @@ def main() -> None:
                 f"hidden {args.hidden}, batch {args.batch}: the ten ATen kernels with the most CPU self time, "
                 f"{args.updates} updates profiled",
                 ["kernel", "ms/update", "calls/update", "share of kernel time"], top_kernels(*profiled, args.updates))
+    print()
+    products, summary = product_rates(*profiled, args.repeats, peak)
+    print_table(f"the same update's matrix products, each timed alone: {summary}",
+                ["product", "calls/update", "ms/update", "GFLOP/s", "of matmul rate"], products)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ update (ISCM+DDPG) and the fine-tuning update (frozen encoder, compiled as the p
 way; per row the time of one update in one process, the machine's time per update (side by side:
 the pair's time over two), its GFLOP/s (torch's flop registry, as ``benchmarks/update.py``) and that
 rate as a fraction of the matrix-product rate on every thread in the update's precision, measured in the same run (the
-target of issue 36 is 60%).
+best of ``--repeats`` timings before the runs and as many after; the target of issue 36 is 60%).
 """
 
 from __future__ import annotations
@@ -100,12 +100,14 @@ def main() -> None:
     args = parser.parse_args()
     cores = os.cpu_count() or 1
     precision = resolve_precision(cpu.precision, "cpu")  # fp32 where the CPU lacks bf16
-    peak = matmul_rate(torch.bfloat16 if precision == "bf16" else torch.float32, "cpu", args.repeats,
-                       args.matmul_size)
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float32
+    matmul = [matmul_rate(dtype, "cpu", args.matmul_size) for _ in range(args.repeats)]
     every = _result(_child(cores, args))
     one = _result(_child(1, args))
     with tempfile.TemporaryDirectory() as barrier:
         pair = [_result(p) for p in [_child(1, args, barrier, 2) for _ in range(2)]]
+    # timed again after the runs, the best of both taken: the machine's rate moves within minutes
+    peak = max(matmul + [matmul_rate(dtype, "cpu", args.matmul_size) for _ in range(args.repeats)])
     rows = []
     for stage, label in (("pretrain", "pre-training (ISCM+DDPG)"), ("finetune", "fine-tuning (frozen encoder)")):
         side = max(pair, key=lambda r: r[f"{stage}_ms"])  # the slower of the pair: its time for two updates

@@ -54,6 +54,21 @@ def test_update_benchmark_rows_read_back():
     kernels = _table(lines, "| kernel |")
     assert len(kernels) == 10 and all(k[0].startswith("aten::") for k in kernels)
     assert sum(int(k[3].rstrip("%")) for k in kernels) <= 100 + len(kernels)  # rounded shares of one total
+    # the update's products timed alone: sorted by time, their rates and fractions what their columns say
+    products = _table(lines, "| product |")
+    assert 1 <= len(products) <= 10
+    times = [float(p[2]) for p in products]
+    assert times == sorted(times, reverse=True) and all(int(p[1]) >= 1 for p in products)
+    for name, _, _, gflops, fraction in products:
+        assert re.fullmatch(r"(add)?mm \d+x\d+ @ \d+x\d+( \(transposed\))?", name), name
+        share, precision = re.fullmatch(r"(\d+)% of (fp32|bf16)", fraction).groups()
+        assert int(share) == pytest.approx(100 * float(gflops) / peak[precision], abs=1 + 100 / peak[precision]), name
+    total = re.search(r"all (\d+) shapes, (\d+) calls: ([\d.]+) GFLOP in ([\d.]+) ms timed alone, (\d+) GFLOP/s",
+                      next(line for line in lines if "timed alone" in line))
+    shapes, calls, gflop, ms, rate = (float(g) for g in total.groups())
+    assert shapes >= len(products) and calls >= shapes
+    # (GFLOP printed to 0.01, ms to 0.1, the rate to 1)
+    assert (gflop - 0.005) / (ms + 0.05) * 1000 - 0.5 <= rate <= (gflop + 0.005) / (ms - 0.05) * 1000 + 0.5
 
 
 
