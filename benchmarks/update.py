@@ -26,8 +26,8 @@ backward, counted with the formulas of torch's flop registry, those of ``FlopCou
 optimizer steps and elementwise work are not counted), its GFLOP/s, and that rate as a fraction of
 this machine's own matrix-product rate in the row's precision (a ``--matmul-size`` square
 ``torch.mm``, 2048 by default, in each precision the rows use, timed once in every round beside the
-rows and the best of the ``--repeats`` rounds taken); and the speed over the plain fp32 update. Targets: ``cpu preset`` at 60% or more of
-the matmul rate of its precision (issue 36); ``TorchRL fp32`` at 0.9x or more of plain fp32 (the
+rows and the best of the ``--repeats`` rounds taken); and the speed over the plain fp32 update.
+Targets: ``cpu preset`` at 60% or more of the matmul rate of its precision (issue 36); ``TorchRL fp32`` at 0.9x or more of plain fp32 (the
 composition costs under 10%). Then the profile of the cpu preset's ISCM update: its ten kernels
 (ATen operators) with the most time of their own on the CPU, per update; and that update's matrix
 products, each timed alone in its own shapes, strides and dtype (what those shapes run at outside the
@@ -257,7 +257,8 @@ def main() -> None:
                 f"{torch.get_num_threads()} threads, best of {args.repeats} x {args.updates} updates; "
                 f"matmul {args.matmul_size}x{args.matmul_size}, best of its {len(next(iter(matmul.values())))} "
                 "timings beside the rows: "
-                + ", ".join(f"{name} {rate:.0f} GFLOP/s (lowest {min(matmul[name]):.0f})" for name, rate in peak.items()),
+                + ", ".join(f"{name} {rate:.0f} GFLOP/s (lowest {min(matmul[name]):.0f})"
+                            for name, rate in peak.items()),
                 ["update", "updates/s", "ms/update", "GFLOP/update", "GFLOP/s", "of matmul rate", "vs plain fp32"],
                 rows)
     print()
