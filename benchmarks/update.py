@@ -27,9 +27,10 @@ optimizer steps and elementwise work are not counted), its GFLOP/s, and that rat
 this machine's own matrix-product rate in the row's precision (a ``--matmul-size`` square
 ``torch.mm``, 2048 by default, in each precision the rows use, timed once in every round beside the
 rows and the best of the ``--repeats`` rounds taken); and the speed over the plain fp32 update.
-Targets: ``cpu preset`` at 60% or more of the matmul rate of its precision (issue 36); ``TorchRL fp32`` at 0.9x or more of plain fp32 (the
-composition costs under 10%). Then the profile of the cpu preset's ISCM update: its ten kernels
-(ATen operators) with the most time of their own on the CPU, per update; and that update's matrix
+Targets: ``cpu preset`` at 60% or more of the matmul rate of its precision (issue 36); ``TorchRL
+fp32`` at 0.9x or more of plain fp32 (the composition costs under 10%). Then the profile of the cpu
+preset's ISCM update: its ten kernels (ATen operators) with the most time of their own on the CPU, per
+update; and that update's matrix
 products, each timed alone in its own shapes, strides and dtype (what those shapes run at outside the
 update, against the big product's rate: the limit the update's products have on this CPU), the ten
 with the most time an update and a line for all of them.
@@ -143,7 +144,7 @@ def top_kernels(update, batch, n: int, rows: int = 10) -> list[list[str]]:
 
 class ProductShapes(TorchDispatchMode):
     """Counts the matrix products (``mm``, ``addmm``) an update calls, by operator, operand shapes,
-    strides and dtype."""
+    strides, dtype and device."""
 
     def __init__(self):
         super().__init__()
@@ -153,7 +154,7 @@ class ProductShapes(TorchDispatchMode):
         name = str(func._overloadpacket)
         if name in ("aten.mm", "aten.addmm"):
             x, y = args[-2:] if name == "aten.addmm" else args[:2]
-            self.calls[(name, tuple(x.shape), tuple(y.shape), x.stride(), y.stride(), x.dtype)] += 1
+            self.calls[(name, tuple(x.shape), tuple(y.shape), x.stride(), y.stride(), x.dtype, x.device)] += 1
         return func(*args, **(kwargs or {}))
 
 
@@ -164,9 +165,10 @@ def product_rates(update, batch, repeats: int, peak: dict[str, float], rows: int
     with ProductShapes() as recorder:
         update(batch)
     timed, total_flop, total_s = [], 0, 0.0
-    for (name, xs, ys, xst, yst, dtype), calls in recorder.calls.items():
-        x, y = (torch.empty_strided(shape, stride, dtype=dtype).normal_() for shape, stride in ((xs, xst), (ys, yst)))
-        bias = torch.randn(ys[1], dtype=dtype)
+    for (name, xs, ys, xst, yst, dtype, device), calls in recorder.calls.items():
+        x, y = (torch.empty_strided(shape, stride, dtype=dtype, device=device).normal_()
+                for shape, stride in ((xs, xst), (ys, yst)))
+        bias = torch.randn(ys[1], dtype=dtype, device=device)
         product = (lambda: torch.addmm(bias, x, y)) if name == "aten.addmm" else (lambda: torch.mm(x, y))
         seconds = 1 / _rate(lambda _: product(), None, 20, repeats)
         flop = 2 * xs[0] * xs[1] * ys[1]

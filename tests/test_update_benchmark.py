@@ -85,6 +85,8 @@ def test_update_threads_benchmark_rows_read_back():
         # side by side, the machine makes two updates in the pair's time
         assert float(machine_ms) == pytest.approx(float(ms) / (2 if run.startswith("two") else 1), abs=0.06), run
         assert float(gflops) == pytest.approx(float(gflop) / float(machine_ms) * 1000, rel=0.05, abs=0.1), run
-        assert int(fraction.rstrip("%")) == pytest.approx(100 * float(gflops) / float(peak), abs=1), run
+        # (the rate printed to 0.1 GFLOP/s, the matmul's to 1: under load a toy matmul is a few GFLOP/s)
+        low, high = (100 * (float(gflops) + d) / (float(peak) - d * 10) for d in (-0.05, 0.05))
+        assert low - 1 <= int(fraction.rstrip("%")) <= high + 1, run
     # each process counted its own update's FLOPs: the same update whatever its threads, then fine-tuning's
     assert rows[0][4] == rows[1][4] == rows[2][4] != rows[3][4] == rows[4][4] == rows[5][4]
