@@ -30,10 +30,9 @@ rows and the best of the ``--repeats`` rounds taken); and the speed over the pla
 Targets: ``cpu preset`` at 60% or more of the matmul rate of its precision (issue 36); ``TorchRL
 fp32`` at 0.9x or more of plain fp32 (the composition costs under 10%). Then the profile of the cpu
 preset's ISCM update: its ten kernels (ATen operators) with the most time of their own on the CPU, per
-update; and that update's matrix
-products, each timed alone in its own shapes, strides and dtype (what those shapes run at outside the
-update, against the big product's rate: the limit the update's products have on this CPU), the ten
-with the most time an update and a line for all of them.
+update; and that update's matrix products, each timed alone in its own shapes, strides and dtype
+(what those shapes run at outside the update, against the big product's rate: the limit the
+update's products have on this CPU), the ten with the most time an update and a line for all of them.
 """
 
 from __future__ import annotations
@@ -49,7 +48,7 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torch.profiler import ProfilerActivity, profile
 from torch.utils._python_dispatch import TorchDispatchMode
-from torch.utils.flop_counter import flop_registry
+from torch.utils.flop_counter import flop_registry, mm_flop
 
 from iscm_torchrl.networks import make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss
@@ -171,10 +170,10 @@ def product_rates(update, batch, repeats: int, peak: dict[str, float], rows: int
         bias = torch.randn(ys[1], dtype=dtype, device=device)
         product = (lambda: torch.addmm(bias, x, y)) if name == "aten.addmm" else (lambda: torch.mm(x, y))
         seconds = 1 / _rate(lambda _: product(), None, 20, repeats)
-        flop = 2 * xs[0] * xs[1] * ys[1]
+        flop = mm_flop(xs, ys)  # addmm counts as mm in the registry too
         precision = "bf16" if dtype == torch.bfloat16 else "fp32"
         total_flop, total_s = total_flop + flop * calls, total_s + seconds * calls
-        timed.append((seconds * calls, [f"{name[5:]} {xs[0]}x{xs[1]} @ {ys[0]}x{ys[1]}"
+        timed.append((seconds * calls, [f"{name.removeprefix('aten.')} {xs[0]}x{xs[1]} @ {ys[0]}x{ys[1]}"
                                         + (" (transposed)" if yst[0] == 1 and ys[0] > 1 else ""), f"{calls}",
                                         f"{seconds * calls * 1000:.2f}", f"{flop / seconds / 1e9:.0f}",
                                         f"{flop / seconds / 1e9 / peak[precision]:.0%} of {precision}"]))
