@@ -7,7 +7,7 @@ import sys
 import torch
 from tensordict import TensorDict
 
-from iscm_torchrl.study.probe import n_step_batch, table
+from iscm_torchrl.study.probe import action_depth, n_step_batch, table
 
 PY = sys.executable
 
@@ -26,12 +26,20 @@ def test_n_step_batch_pairs_each_step_with_the_observation_n_steps_on():
     assert steps["next", "pixels"].squeeze(-1).tolist() == [1, 2, 3, 4, 5]  # the episode is not changed
 
 
+def test_action_depth_is_the_saturated_fraction_and_the_mean_tanh_derivative():
+    saturation, tanh_grad = action_depth(torch.tensor([[1.0, 0.0], [-0.96, 0.5]]))
+    assert saturation == 0.5  # 1.0 and -0.96 lie within 0.05 of a bound
+    assert abs(tanh_grad - (0.0 + 1.0 + (1 - 0.96 ** 2) + 0.75) / 4) < 1e-6
+    deep = torch.tanh(torch.tensor([7.3, -9.0]))  # pre-tanh 7.3 and beyond: tanh' 1.8e-6 and less
+    assert 0 <= action_depth(deep)[1] < 2e-6
+
+
 def test_table_has_a_row_a_behaviour_with_nan_where_nothing_was_heard():
     row = dict(transitions=49, sound=0, dynamics=0.5, dynamics_sound=float("nan"), dynamics_silent=0.5, l_c=0.001,
-               crossmodal=0.0, reward=0.5, q=23.0, saturation=1.0)
+               crossmodal=0.0, reward=0.5, q=23.0, saturation=1.0, tanh_grad=1.8e-6)
     lines = table([{"behaviour": "policy", **row}, {"behaviour": "random", **row, "sound": 3}]).splitlines()
-    assert lines[0].startswith("| behaviour | transitions |") and lines[1].count("---") == 11
-    assert lines[2] == "| policy | 49 | 0 | 0.500 | nan | 0.500 | 0.001 | 0.000 | 0.500 | 23.00 | 1.00 |"
+    assert lines[0].startswith("| behaviour | transitions |") and lines[1].count("---") == 12
+    assert lines[2] == "| policy | 49 | 0 | 0.500 | nan | 0.500 | 0.001 | 0.000 | 0.500 | 23.00 | 1.00 | 1.8e-06 |"
     assert lines[3].startswith("| random | 49 | 3 |")
 
 

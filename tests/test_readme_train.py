@@ -382,4 +382,7 @@ def test_probe_command(study_root):
         assert 1 <= transitions <= 49 and 0 <= sound <= transitions
         dynamics, crossmodal, reward = float(cells[3]), float(cells[7]), float(cells[8])
         assert abs(dynamics + crossmodal - reward) <= 0.002  # the printed terms add up (3 decimals)
+        saturation, tanh_grad = float(cells[10]), float(cells[11])
+        # a component within 0.05 of a bound has tanh' = 1 - a^2 < 0.0975, any other at most 1
+        assert 0 <= tanh_grad <= 1 - 0.9025 * saturation + 0.01  # (saturation printed to 2 decimals)
     assert int(rows["scripted"][2]) > 0  # the scripted pushes hit the cubes

@@ -14,11 +14,14 @@ Each episode's transitions ``(o_t, a_t, o_{t+n})`` (``n`` the run's ``n_step``) 
 encoded as an update does, and the columns are means over them: the dynamics term of the reward
 (``icm_scale * log(d_F + 1)`` under the code's objective), on the steps with and without sound, the
 crossmodal error ``L_C`` of each episode's transitions as one batch and the crossmodal reward it gives,
-the total reward, the critic's ``min(Q1, Q2)`` at the actions taken, and the fraction of the actor's
-deterministic actions within 0.05 of a bound. The models run in eval mode (no dropout), so the
-numbers are the models' and not a dropout mask's. If ``policy`` earns less than the behaviours that
-touch the cubes while the critic's Q hardly differs, the policy is not where its reward is highest:
-an exploration failure, not a reward that prefers the policy's behaviour.
+the total reward, the critic's ``min(Q1, Q2)`` at the actions taken, the fraction of the actor's
+deterministic action components within 0.05 of a bound, and their mean ``tanh'`` (``1 - a**2`` of the
+actor's tanh output ``a``: the factor by which the critic's action gradient reaches the actor's
+weights; near 0 the actor cannot leave its bounds, whatever the critic learns). The models run in
+eval mode (no dropout), so the numbers are the models' and not a dropout mask's. If ``policy`` earns
+less than the behaviours that touch the cubes while the critic's Q hardly differs, the policy is not
+where its reward is highest: an exploration failure, not a reward that prefers the policy's
+behaviour.
 """
 
 from __future__ import annotations
@@ -112,9 +115,16 @@ def reward_terms(updater, batch: TensorDictBase) -> dict[str, torch.Tensor]:
             "sound": sound_label(td["spectrogram"]).bool(), "l_c": l_c}
 
 
+def action_depth(action: torch.Tensor) -> tuple[float, float]:
+    """Of the actor's tanh outputs ``action`` (any shape, in [-1, 1]): the fraction of components within
+    0.05 of a bound, and their mean ``tanh' = 1 - action**2`` (what scales the critic's gradient there)."""
+    from iscm_torchrl.objectives.update import SATURATION
+
+    return (action.abs() > SATURATION).float().mean().item(), (1 - action.square()).mean().item()
+
+
 def probe(run: Path, episodes: int, seed: int) -> list[dict[str, float]]:
     """One row a behaviour of :data:`BEHAVIOURS` (see the module docstring)."""
-    from iscm_torchrl.objectives.update import SATURATION
     from iscm_torchrl.trainer.build import build_env
 
     cfg = OmegaConf.load(run / "config.yaml")
@@ -124,13 +134,14 @@ def probe(run: Path, episodes: int, seed: int) -> list[dict[str, float]]:
     generator = torch.Generator().manual_seed(seed)
     rows = []
     for behaviour in BEHAVIOURS:
-        terms, saturation = [], []
+        terms, actions = [], []
         for _ in range(episodes):
             steps = episode(env, behaviour, updater, generator)
             terms.append(reward_terms(updater, n_step_batch(steps, int(cfg.preset.n_step))))
-            saturation.append((steps["policy_action"].abs() > SATURATION).float().flatten())
+            actions.append(steps["policy_action"].flatten())
         cat = {k: torch.cat([t[k] for t in terms]) for k in ("dynamics", "crossmodal", "q", "sound")}
         sound = cat["sound"]
+        saturation, tanh_grad = action_depth(torch.cat(actions))
         rows.append({"behaviour": behaviour, "transitions": len(sound), "sound": int(sound.sum()),
                      "dynamics": cat["dynamics"].mean().item(),
                      "dynamics_sound": cat["dynamics"][sound].mean().item() if sound.any() else float("nan"),
@@ -138,7 +149,7 @@ def probe(run: Path, episodes: int, seed: int) -> list[dict[str, float]]:
                      "l_c": torch.stack([t["l_c"] for t in terms]).mean().item(),
                      "crossmodal": cat["crossmodal"].mean().item(),
                      "reward": (cat["dynamics"] + cat["crossmodal"]).mean().item(),
-                     "q": cat["q"].mean().item(), "saturation": torch.cat(saturation).mean().item()})
+                     "q": cat["q"].mean().item(), "saturation": saturation, "tanh_grad": tanh_grad})
     env.close()
     return rows
 
@@ -146,12 +157,13 @@ def probe(run: Path, episodes: int, seed: int) -> list[dict[str, float]]:
 def table(rows: list[dict[str, float]]) -> str:
     """The rows as a markdown table."""
     head = ("| behaviour | transitions | with sound | dynamics reward | on sound | on silence | L_C | "
-            "crossmodal reward | reward | Q | policy saturation |")
+            "crossmodal reward | reward | Q | policy saturation | policy tanh' |")
     lines = [head, "|" + "---|" * head.count(" | ") + "---|"]
     for r in rows:
         lines.append(f"| {r['behaviour']} | {r['transitions']} | {r['sound']} | {r['dynamics']:.3f} | "
                      f"{r['dynamics_sound']:.3f} | {r['dynamics_silent']:.3f} | {r['l_c']:.3f} | "
-                     f"{r['crossmodal']:.3f} | {r['reward']:.3f} | {r['q']:.2f} | {r['saturation']:.2f} |")
+                     f"{r['crossmodal']:.3f} | {r['reward']:.3f} | {r['q']:.2f} | {r['saturation']:.2f} | "
+                     f"{r['tanh_grad']:.1e} |")
     return "\n".join(lines)
 
 
