@@ -12,11 +12,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import torch
 from omegaconf import DictConfig
 
 from iscm_torchrl.materials import MATERIAL_NAMES
-from iscm_torchrl.media import save_frame_strip
 from iscm_torchrl.trainer.config_check import check_output_file, check_seed, hydra_command
 
 
@@ -26,7 +24,10 @@ def demo(cfg: DictConfig) -> None:
     if cfg.frames_png:
         check_output_file(Path(cfg.frames_png), "frames_png")
     # The simulator stack loads after the checks, so that bad input is refused in a moment.
+    import torch
+
     from iscm_torchrl.envs import make_env
+    from iscm_torchrl.media import save_frame_strip
     from iscm_torchrl.tasks import PARTNER_NAMES
     from iscm_torchrl.tasks.scripted import scripted_push_actions
 

@@ -62,6 +62,26 @@ def resolve_task(task: str) -> str:
     return env_id
 
 
+_KEPT_RENDER_SYSTEMS: list = []
+
+
+def keep_render_engine(maniskill_env) -> None:
+    """Keep SAPIEN's render engine, on ``maniskill_env``'s render device, for the rest of the process.
+
+    SAPIEN tears its render engine down with the last render system that uses it and builds it
+    again for the next; on Mesa's llvmpipe the first picture of a fresh engine takes 20 s on a
+    2-core EPYC (measured 2026-12-22; a step's picture then takes milliseconds). Without this, every
+    env built after the previous one closed (each stage of a run, each test) pays that again. One
+    idle render system (no scene, no camera) holds the engine; what any env renders is unchanged."""
+    import sapien
+    from mani_skill.render.utils import can_render
+
+    device = getattr(maniskill_env, "_render_device", None)  # where ManiSkill's BaseEnv renders
+    if _KEPT_RENDER_SYSTEMS or device is None or not can_render(device):
+        return
+    _KEPT_RENDER_SYSTEMS.append(sapien.render.RenderSystem(device))
+
+
 class ManiSkillWrapper(EnvBase):
     """A TorchRL env around a ManiSkill 3 env built with ``gym.make``.
 
@@ -76,6 +96,7 @@ class ManiSkillWrapper(EnvBase):
 
     def __init__(self, env: gym.Env, *, camera: str | None = None, max_episode_steps: int | None = None):
         base = env.unwrapped
+        keep_render_engine(base)
         self._env = base
         num_envs = base.num_envs
         if max_episode_steps is None:

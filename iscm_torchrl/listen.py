@@ -10,10 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import torch
 from omegaconf import DictConfig
 
-from iscm_torchrl.media import frames_and_spectrograms, write_wav
 from iscm_torchrl.trainer.config_check import ConfigError, check_output_file, check_seed, hydra_command
 
 
@@ -27,7 +25,10 @@ def listen(cfg: DictConfig) -> None:
     for suffix in (".wav", ".png"):
         check_output_file(Path(f"{cfg.out}{suffix}"), "out")
     # The simulator stack loads after the checks, so that bad input is refused in a moment.
+    import torch
+
     from iscm_torchrl.envs import make_env
+    from iscm_torchrl.media import frames_and_spectrograms, write_wav
     from iscm_torchrl.tasks.scripted import scripted_policy
 
     env = make_env(cfg.task.env_id, seed=cfg.seed, frame_stack=1, control_mode=cfg.task.control_mode,

@@ -42,8 +42,7 @@ import sys
 from omegaconf import DictConfig
 
 from iscm_torchrl.trainer.allocator import keep_freed_memory
-from iscm_torchrl.trainer.config_check import exit_on_config_error, run_checked
-from iscm_torchrl.trainer.runner import run
+from iscm_torchrl.trainer.config_check import check_config, exit_on_config_error, run_checked
 
 
 def main() -> None:
@@ -52,6 +51,9 @@ def main() -> None:
     @hydra.main(config_path="configs", config_name="config", version_base="1.3")
     @exit_on_config_error
     def _main(cfg: DictConfig) -> None:
+        check_config(cfg)  # before the trainer (and torch) is imported: bad input is refused at once
+        from iscm_torchrl.trainer.runner import run
+
         keep_freed_memory()  # each update's large tensors reuse the same pages (iscm_torchrl/trainer/allocator.py)
         print(json.dumps(run(cfg), indent=2))
 

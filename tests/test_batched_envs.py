@@ -4,7 +4,6 @@ per env, exactly what a single env gives for the same seed and actions, across t
 
 import functools
 
-import pytest
 import torch
 from torchrl.envs import ParallelEnv, SerialEnv
 
@@ -32,9 +31,7 @@ def _single(seed, actions):
     return torch.stack(out)
 
 
-@pytest.mark.parametrize("batched", [SerialEnv, ParallelEnv])
-def test_batched_envs_equal_single_envs(batched):
-    actions = _actions(len(SEEDS))
+def _batched(batched, actions):
     env = batched(len(SEEDS), [functools.partial(make_env, "push_out_three", seed=s) for s in SEEDS])
     td = env.reset()
     out = []
@@ -42,9 +39,17 @@ def test_batched_envs_equal_single_envs(batched):
         td, _ = env.step_and_maybe_reset(td.set("action", a.unsqueeze(1)))
         out.append(td["next"].select(*KEYS).clone())
     env.close()
-    batch = torch.stack(out, 1)  # [envs, steps, 1, ...]
-    for i, seed in enumerate(SEEDS):
-        single = _single(seed, [a[i:i + 1] for a in actions])  # [steps, 1, ...]
+    return torch.stack(out, 1)  # [envs, steps, 1, ...]
+
+
+def test_batched_envs_equal_single_envs():
+    """SerialEnv and ParallelEnv against the same single-env rollouts (made once: they are most of the time)."""
+    actions = _actions(len(SEEDS))
+    singles = [_single(seed, [a[i:i + 1] for a in actions]) for i, seed in enumerate(SEEDS)]  # [steps, 1, ...]
+    for single in singles:
         assert single["done"].any(), "the rollout must cross a reset"
-        for key in KEYS:
-            assert torch.equal(batch[i].get(key), single.get(key)), (seed, key)
+    for batched in (SerialEnv, ParallelEnv):
+        batch = _batched(batched, actions)
+        for i, seed in enumerate(SEEDS):
+            for key in KEYS:
+                assert torch.equal(batch[i].get(key), singles[i].get(key)), (batched.__name__, seed, key)

@@ -33,13 +33,14 @@ import matplotlib
 import pytest
 import yaml
 
+from .smoke_run import SMOKE, check_smoke_run
+
 REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text()
 VENV_PYTHON = REPO / ".venv" / "bin" / "python"
 PY = str(VENV_PYTHON) if VENV_PYTHON.exists() else sys.executable
 TIMEOUT = 1200
 SMALL = {"threads": "1", "progress": "false"}  # appended to the trainer's commands
-SMOKE = yaml.safe_load((REPO / "iscm_torchrl/configs/preset/smoke.yaml").read_text())
 AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",)}  # else the three below
 CURIOSITY_STAGES = ("pretrain", "finetune_full", "finetune_pr")
 
@@ -232,14 +233,14 @@ def test_train_command(command, tmp_path):
 # -- sweeps ---------------------------------------------------------------------------------------
 def test_multirun_sweep_command(tmp_path):
     """``-m agent=iscm,icm seed=0,1,2`` with one seed: hydra's basic launcher, one run after another,
-    each in its own run_dir; the sweep dir (``runs/multirun``) in the scratch root."""
+    each in its own run_dir, each a whole smoke run; the sweep dir (``runs/multirun``) in the scratch root."""
     (command,) = SWEEP
     assert value(command, "agent") == "iscm,icm"
     command = edit(command, seed="0", preset="smoke", **SMALL)
     r = run(command, tmp_path)
     assert r.stdout.count('"finetune_pr": {') == 2  # each run prints its summary
-    for agent in ("iscm", "icm"):
-        check_run(tmp_path / "runs/push_out_three" / agent / "seed0", agent)
+    for agent in ("iscm", "icm"):  # their smoke runs: test_train.py's smoke test leaves them to this one
+        check_smoke_run(tmp_path / "runs/push_out_three" / agent / "seed0", agent)
     assert (tmp_path / "runs/multirun").is_dir()
 
 

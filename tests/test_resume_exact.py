@@ -84,6 +84,7 @@ def test_killed_inside_pretraining_between_stages_and_inside_finetuning_ends_as_
     assert proc.wait(timeout=900) == 0, proc.stderr.read()[-2000:]
     messages += proc.stderr.read()
     assert "not an exact resume" not in messages, messages[-2000:]
+    assert len(json.loads((run_dir / "provenance.json").read_text())) == len(kill_points) + 1  # every start
 
     finals = sorted(p.name for p in (uninterrupted / "checkpoints").glob("*_final.pt"))
     assert finals == ["finetune_full_final.pt", "finetune_pr_final.pt", "pretrain_final.pt"]

@@ -1,17 +1,17 @@
-"""The trainer end to end: smoke runs of every agent, resume after SIGKILL, bad input, configs."""
+"""The trainer end to end: smoke runs of the agents, multi-worker collection, resume before a checkpoint,
+bad input, configs, the update's settings (exact resume: tests/test_resume_exact.py)."""
 
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
-from pathlib import Path
 
 import pytest
 from hydra import compose, initialize_config_module
 
 from iscm_torchrl.trainer.runner import stages_for
+
+from .smoke_run import check_smoke_run, read_csv
 
 PY = sys.executable
 
@@ -21,47 +21,14 @@ def train(*args, cwd=None, timeout=600, env=None):
                           text=True, timeout=timeout, cwd=cwd, env=env)
 
 
-def read_csv(path: Path) -> list[tuple[int, float]]:
-    return [(int(a), float(b)) for a, b in (ln.split(",") for ln in path.read_text().splitlines() if ln)]
-
-
-@pytest.mark.parametrize("agent", ["iscm", "iscm_reg", "icm", "icm_random", "ddpg", "ddpg_enc"])
+# ICM and ISCM at the smoke preset: the README's sweep command (tests/test_readme_train.py) runs both
+# and checks them with the same check_smoke_run.
+@pytest.mark.parametrize("agent", ["iscm_reg", "icm_random", "ddpg", "ddpg_enc"])
 def test_smoke_preset_end_to_end(agent, tmp_path):
     run_dir = tmp_path / "run"
     r = train(f"agent={agent}", "preset=smoke", f"run_dir={run_dir}")
     assert r.returncode == 0, r.stderr[-2000:]
-    summary = json.loads((run_dir / "summary.json").read_text())
-    stages = {"ddpg": ["finetune_scratch"], "ddpg_enc": ["finetune_scratch"],
-              "icm_random": ["pretrain", "finetune_pr"]}.get(agent, ["pretrain", "finetune_full", "finetune_pr"])
-    assert sorted(summary) == sorted(stages)
-    for stage in stages:
-        frames = 300 if stage == "pretrain" else 200
-        assert summary[stage]["frames"] == frames
-        # one update every 2 frames once 100 random frames are in: at frames 100, 102, ..., frames
-        assert summary[stage]["updates"] == (frames - 100) // 2 + 1
-        assert (run_dir / "checkpoints" / f"{stage}_final.pt").exists()
-        evals = read_csv(run_dir / "logs" / stage / "scalars" / "eval" / "return.csv")
-        assert evals[-1] == (frames, pytest.approx(summary[stage]["final_return"]))
-        assert summary[stage]["best_return"] == pytest.approx(max(v for _, v in evals))
-    assert (run_dir / "config.yaml").exists()
-    starts = json.loads((run_dir / "provenance.json").read_text())
-    assert len(starts) == 1 and starts[0]["commit"] and "cores" in starts[0]["machine"]
-    if not agent.startswith("ddpg"):
-        # Pre-training logs the extrinsic reward of every episode (6 episodes of 50 steps) but never uses it.
-        rewards = read_csv(run_dir / "logs" / "pretrain" / "scalars" / "train" / "episode_reward.csv")
-        assert len(rewards) == 6
-        assert (run_dir / "logs" / "pretrain" / "scalars" / "train" / "intrinsic_reward.csv").exists()
-        explore = run_dir / "logs" / "pretrain" / "scalars" / "explore"
-        for name in ("impacts", "cube_displacement", "sound_fraction"):  # one value per episode
-            values = [v for _, v in read_csv(explore / f"{name}.csv")]
-            assert len(values) == 6 and min(values) >= 0
-        assert max(v for _, v in read_csv(explore / "sound_fraction.csv")) <= 1
-    if agent.startswith("iscm"):
-        assert (run_dir / "logs" / "pretrain" / "scalars" / "train" / "loss_crossmodal.csv").exists()
-    last = stages[-1]
-    for name in ("q_value", "action_saturation"):  # the fidelity diagnostics, logged every log_every frames
-        assert (run_dir / "logs" / last / "scalars" / "train" / f"{name}.csv").exists()
-    assert "start" in summary[last]["q_value"]
+    check_smoke_run(run_dir, agent)
 
 
 def test_multisync_collector_with_two_workers(tmp_path):
@@ -69,43 +36,6 @@ def test_multisync_collector_with_two_workers(tmp_path):
     r = train("agent=ddpg", "preset=smoke", "collector.workers=2", "preset.frames_per_batch=4", f"run_dir={run_dir}")
     assert r.returncode == 0, r.stderr[-2000:]
     assert json.loads((run_dir / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
-
-
-def test_resume_after_sigkill(tmp_path):
-    run_dir = tmp_path / "run"
-    args = ["agent=icm", "preset=smoke", "stage=pretrain", f"run_dir={run_dir}", "preset.pretrain_frames=600",
-            "preset.checkpoint_every=100"]
-    proc = subprocess.Popen([PY, "-m", "iscm_torchrl.train", "progress=false", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    ckpt = run_dir / "checkpoints" / "pretrain.pt"
-    deadline = time.time() + 240
-    import torch
-
-    while time.time() < deadline:  # kill it once a checkpoint at >= 300 frames exists
-        if ckpt.exists():
-            try:
-                if torch.load(ckpt, weights_only=False)["frames"] >= 300:
-                    break
-            except Exception:
-                pass
-        time.sleep(0.5)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    killed_at = torch.load(ckpt, weights_only=False)["frames"]
-    assert 300 <= killed_at < 600, "the run finished before it could be killed"
-    assert not (run_dir / "checkpoints" / "pretrain_final.pt").exists()
-
-    r = train(*args, "resume=true")
-    assert r.returncode == 0, r.stderr[-2000:]
-    summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["pretrain"]["frames"] == 600
-    assert len(json.loads((run_dir / "provenance.json").read_text())) == 2  # both starts recorded
-    logs = run_dir / "logs" / "pretrain" / "scalars" / "train"
-    steps = [s for s, _ in read_csv(logs / "fps.csv")]
-    assert steps == sorted(set(steps)), "log lines repeated after the resume"
-    assert steps[-1] == 600 and steps == list(range(50, 601, 50)), "log lines lost"
-    rewards = read_csv(logs / "episode_reward.csv")
-    assert [s for s, _ in rewards] == sorted(s for s, _ in rewards)
 
 
 @pytest.mark.parametrize("args, message", [
@@ -160,15 +90,6 @@ def test_config_composition():
             assert stages_for(compose("config", overrides=[f"agent={agent}", "stage=eval"])) == []
 
 
-def test_hydra_multirun_runs_locally(tmp_path):
-    r = subprocess.run([PY, "-m", "iscm_torchrl.train", "-m", "agent=ddpg", "preset=smoke", "seed=0,1", "progress=false",
-                        f"run_dir={tmp_path}/" + "${agent.name}_${seed}", f"hydra.sweep.dir={tmp_path}/sweep"],
-                       capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-    for seed in (0, 1):
-        assert json.loads((tmp_path / f"ddpg_{seed}" / "summary.json").read_text())["finetune_scratch"]["frames"] == 200
-
-
 def test_an_existing_run_is_not_overwritten_without_resume(tmp_path):
     run_dir = tmp_path / "run"
     run_dir.mkdir()
@@ -209,26 +130,34 @@ def test_resume_before_any_checkpoint_starts_the_logs_over(tmp_path):
     assert [s for s, _ in read_csv(fps)] == steps  # the run again, logged once
 
 
-def test_update_settings_reach_the_update(tmp_path):
-    """At the same seed, against the reference's settings: ``preset.smoothing_std=0`` (round 1's
-    deterministic actions) fits another critic from the first update on; ``preset.update_steps=joint``
-    (round 1's) has the same first critic loss (nothing is stepped before it in either) and another one
-    later; ``preset.critic_regression=min`` (round 1's) another critic, its Q different from the first
-    logged updates on."""
+def test_update_settings_reach_the_update():
+    """The trainer's update (``build_updater``, as a stage builds it) from the composed config, at the
+    same seed, weights and batches, against the reference's settings: ``preset.smoothing_std=0``
+    (round 1's deterministic actions) fits another critic from the first update on;
+    ``preset.update_steps=joint`` (round 1's) has the same first critic loss (nothing is stepped
+    before it in either) and another first actor loss (the reference's reads the stepped critic);
+    ``preset.critic_regression=min`` (round 1's) another critic loss from the first update and another
+    Q from the second. In-process on synthetic pixels: the path from the command's overrides to the
+    update that a run takes, without its env."""
+    import torch
+
+    from iscm_torchrl.networks import make_agent_modules
+    from iscm_torchrl.trainer.build import build_updater
+
+    from .test_objectives import A, pixel_batch
+
     logs = {}
     for setting in ("reference", "preset.smoothing_std=0", "preset.update_steps=joint", "preset.critic_regression=min"):
-        run_dir = tmp_path / setting.replace("=", "_")
-        r = train("agent=ddpg", "preset=smoke", "preset.finetune_frames=160", f"run_dir={run_dir}",
-                  *([setting] if setting != "reference" else []))
-        assert r.returncode == 0, r.stderr[-2000:]
-        scalars = run_dir / "logs" / "finetune_scratch" / "scalars" / "train"
-        logs[setting] = {name: read_csv(scalars / f"{name}.csv") for name in ("loss_value", "q_value")}
+        with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+            cfg = compose("config", overrides=["agent=ddpg", "preset=smoke", *([setting] if setting != "reference" else [])])
+        torch.manual_seed(0)
+        modules = make_agent_modules(A, cfg.preset.encoder, hidden=32)
+        updater = build_updater(cfg, modules, None, pretrain=False, target_critic=None, device="cpu", seed=0)
+        logs[setting] = [updater(pixel_batch(seed=i)) for i in range(2)]
     ref, smooth, joint, low = (logs[s] for s in ("reference", "preset.smoothing_std=0", "preset.update_steps=joint",
                                                  "preset.critic_regression=min"))
-    assert len(ref["loss_value"]) > 1
-    for logged in (smooth, joint, low):
-        assert [f for f, _ in logged["loss_value"]] == [f for f, _ in ref["loss_value"]]
-    assert smooth["loss_value"][0][1] != pytest.approx(ref["loss_value"][0][1], rel=1e-6)
-    assert joint["loss_value"][0][1] == ref["loss_value"][0][1]
-    assert joint["loss_value"][-1][1] != pytest.approx(ref["loss_value"][-1][1], rel=1e-6)
-    assert low["q_value"][-1][1] != pytest.approx(ref["q_value"][-1][1], rel=1e-6)
+    differ = lambda a, b: a.item() != pytest.approx(b.item(), rel=1e-3)  # noqa: E731
+    assert differ(smooth[0]["loss_value"], ref[0]["loss_value"])
+    assert torch.equal(joint[0]["loss_value"], ref[0]["loss_value"])
+    assert differ(joint[0]["loss_actor"], ref[0]["loss_actor"])
+    assert differ(low[0]["loss_value"], ref[0]["loss_value"]) and differ(low[1]["q_value"], ref[1]["q_value"])

@@ -13,7 +13,15 @@ It may import the pieces below it (``tasks``, ``transforms``, ``envs``, ``networ
 ``configs``), never the study or the commands.
 """
 
-from iscm_torchrl.trainer.runner import run, stages_for
-from iscm_torchrl.trainer.stage import STAGE_NAMES, run_stage
+import importlib
 
 __all__ = ["STAGE_NAMES", "run", "run_stage", "stages_for"]
+_HOME = {"run": "runner", "stages_for": "runner", "STAGE_NAMES": "stage", "run_stage": "stage"}
+
+
+def __getattr__(name: str):
+    # imported when first asked for: they import torch, which a command refusing bad input
+    # (through config_check, in this package) never needs
+    if name in _HOME:
+        return getattr(importlib.import_module(f"{__name__}.{_HOME[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

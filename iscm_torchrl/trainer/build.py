@@ -55,6 +55,20 @@ def build_curiosity(cfg: DictConfig, feature_dim: int, action_dim: int):
     return None
 
 
+def build_updater(cfg: DictConfig, modules, curiosity, *, pretrain: bool, target_critic, device, seed: int):
+    """The stage's update (:class:`~iscm_torchrl.objectives.CuriosityDDPG`) with the preset's settings
+    and the agent's encoder loss for the stage; ``target_critic``: the critic the target starts from."""
+    from iscm_torchrl.objectives import CuriosityDDPG
+
+    p = cfg.preset
+    return CuriosityDDPG(modules, curiosity, stage="pretrain" if pretrain else "finetune",
+                         encoder_loss=cfg.agent.encoder_loss if pretrain else cfg.agent.finetune_encoder_loss,
+                         gamma=p.gamma, tau=p.tau, lr=p.lr, smoothing_std=p.smoothing_std,
+                         target_critic=target_critic, precision=resolve_precision(p.precision, device),
+                         radam=p.radam, update_steps=p.update_steps, critic_regression=p.critic_regression,
+                         compile_frozen_encoder=p.compile_frozen_encoder, seed=seed)
+
+
 def load_pretrained(modules, state: dict, init: str) -> None:
     """Fine-tuning's start from a pre-training checkpoint's ``modules`` ``state``, as the reference's
     ``init_from``: copy the encoder, the actor and the critic's trunk (the Q heads keep their fresh

@@ -19,7 +19,6 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
-import torch
 from omegaconf import DictConfig
 
 import iscm_torchrl.configs  # noqa: F401  (registers the configs' types in hydra's ConfigStore)
@@ -178,7 +177,7 @@ def check_config(cfg: DictConfig) -> None:
         raise ConfigError(f"run_dir must be a directory path, got {cfg.run_dir!r}")
     if cfg.env.device not in (None, "cpu", "cuda") and not str(cfg.env.device).startswith("cuda:"):
         raise ConfigError(f"unknown env.device {cfg.env.device!r}; allowed: cpu, cuda, cuda:<n>, null")
-    if cfg.env.device is not None and str(cfg.env.device).startswith("cuda") and not torch.cuda.is_available():
+    if cfg.env.device is not None and str(cfg.env.device).startswith("cuda") and not _has_cuda():
         raise ConfigError(f"env.device={cfg.env.device} needs CUDA, which this machine lacks; use env.device=cpu")
     if cfg.threads is not None and cfg.threads < 1:
         raise ConfigError(f"threads must be a whole number >= 1 or null, got {cfg.threads!r}")
@@ -206,7 +205,7 @@ def check_config(cfg: DictConfig) -> None:
             raise ConfigError(f"logger.{name}=true needs the {package} package: pip install {package}")
     if cfg.env.num_envs < 1:
         raise ConfigError(f"env.num_envs must be a whole number >= 1, got {cfg.env.num_envs!r}")
-    if cfg.env.num_envs > 1 and not torch.cuda.is_available():
+    if cfg.env.num_envs > 1 and not _has_cuda():
         raise ConfigError(f"env.num_envs={cfg.env.num_envs} needs ManiSkill's GPU simulator and CUDA, which this "
                           "machine lacks; use env.num_envs=1")
     _check_agent(cfg.agent)
@@ -229,6 +228,13 @@ def check_config(cfg: DictConfig) -> None:
     if cfg.preset.compile_frozen_encoder and cfg.env.device in (None, "cpu") and not _cxx_compiler():
         raise ConfigError("preset.compile_frozen_encoder=true needs a C++ compiler for torch.compile on the CPU "
                           "(g++ or clang++; or set CXX): install one or set preset.compile_frozen_encoder=false")
+
+
+def _has_cuda() -> bool:
+    """Whether torch sees a CUDA device (torch imported here only: a refusal of bad input stays light)."""
+    import torch
+
+    return torch.cuda.is_available()
 
 
 def _cxx_compiler() -> str | None:

@@ -30,8 +30,8 @@ from iscm_torchrl.trainer.build import (
     build_loggers,
     build_policy,
     build_replay_buffer,
+    build_updater,
     load_pretrained,
-    resolve_precision,
     task_config,
 )
 
@@ -121,7 +121,6 @@ def build_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | Non
     """The stage's env, networks (from ``snapshot`` where it fine-tunes a pre-training), update,
     acting policy and replay buffer, from its seed (``seed`` + 1000 x the stage's index)."""
     from iscm_torchrl.networks import make_agent_modules
-    from iscm_torchrl.objectives import CuriosityDDPG
 
     p = cfg.preset
     pretrain = stage == "pretrain"
@@ -139,12 +138,8 @@ def build_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | Non
     for m in (modules.encoder, modules.actor, modules.critic, target_critic, curiosity):
         if m is not None:
             m.to(env.device)
-    updater = CuriosityDDPG(modules, curiosity, stage="pretrain" if pretrain else "finetune",
-                            encoder_loss=cfg.agent.encoder_loss if pretrain else cfg.agent.finetune_encoder_loss,
-                            gamma=p.gamma, tau=p.tau, lr=p.lr, smoothing_std=p.smoothing_std,
-                            target_critic=target_critic, precision=resolve_precision(p.precision, env.device),
-                            radam=p.radam, update_steps=p.update_steps, critic_regression=p.critic_regression,
-                            compile_frozen_encoder=p.compile_frozen_encoder, seed=seed)
+    updater = build_updater(cfg, modules, curiosity, pretrain=pretrain, target_critic=target_critic,
+                            device=env.device, seed=seed)
     ckpt_path, _ = checkpoint_paths(run_dir, stage)
     if not (cfg.resume and ckpt_path.exists()):  # a fresh start: no transitions of an earlier start
         shutil.rmtree(checkpoint.replay_dir(ckpt_path), ignore_errors=True)
