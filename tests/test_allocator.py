@@ -34,10 +34,11 @@ def test_freed_large_blocks_are_reused_without_page_faults():
 
 def test_the_train_command_keeps_freed_memory_before_it_runs(monkeypatch):
     from iscm_torchrl import train
+    from iscm_torchrl.trainer import runner
 
     calls = []
     monkeypatch.setattr(train, "keep_freed_memory", lambda: calls.append("keep") or True)
-    monkeypatch.setattr(train, "run", lambda cfg: calls.append("run") or {})
+    monkeypatch.setattr(runner, "run", lambda cfg: calls.append("run") or {})  # train imports it when it runs
     monkeypatch.setattr(sys, "argv", ["train", "agent=ddpg", "preset=smoke"])
     train.main()
     assert calls == ["keep", "run"]

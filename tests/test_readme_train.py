@@ -271,10 +271,10 @@ def test_slurm_sweep_runs_through_submitit_locally(tmp_path):
     assert keep == [a for a in shlex.split(command) if a.split("=", 1)[0] not in differ]
     r = run(edit(command, **SMALL), tmp_path)
     agent, seeds = value(command, "agent"), value(command, "seed").split(",")
-    assert len(seeds) == 2
+    assert agent == "ddpg" and len(seeds) == 2
     assert "Submitit 'local' sweep output dir : runs/multirun" in r.stdout
-    for seed in seeds:
-        check_run(tmp_path / "runs/push_out_three" / agent / f"seed{seed}", agent)
+    for seed in seeds:  # DDPG's smoke runs: test_train.py's smoke test leaves them to this one
+        check_smoke_run(tmp_path / "runs/push_out_three" / agent / f"seed{seed}", agent)
     jobs = [p for p in (tmp_path / "runs/multirun/.submitit").iterdir() if p.name.isdigit()]  # one a job id
     assert len(jobs) == len(seeds)
     for job in jobs:  # each job ran the trainer in its own process and printed its summary to its log

@@ -21,9 +21,10 @@ def train(*args, cwd=None, timeout=600, env=None):
                           text=True, timeout=timeout, cwd=cwd, env=env)
 
 
-# ICM and ISCM at the smoke preset: the README's sweep command (tests/test_readme_train.py) runs both
-# and checks them with the same check_smoke_run.
-@pytest.mark.parametrize("agent", ["iscm_reg", "icm_random", "ddpg", "ddpg_enc"])
+# ICM, ISCM and DDPG at the smoke preset: the README's sweep commands (tests/test_readme_train.py: the
+# basic launcher's, ICM and ISCM; the local Slurm check's, DDPG) run them and check them with the same
+# check_smoke_run.
+@pytest.mark.parametrize("agent", ["iscm_reg", "icm_random", "ddpg_enc"])
 def test_smoke_preset_end_to_end(agent, tmp_path):
     run_dir = tmp_path / "run"
     r = train(f"agent={agent}", "preset=smoke", f"run_dir={run_dir}")
