@@ -129,3 +129,17 @@ def test_stock_pushcube_has_pixels_and_no_impulses():
     assert "impact_impulse" not in td.keys()
     assert isinstance(td, TensorDict)
     e.close()
+
+
+def test_the_render_engine_is_kept_and_a_later_env_renders_the_same():
+    """One idle render system holds SAPIEN's engine for the process (iscm_torchrl.envs.keep_render_engine):
+    after an env is closed the next one reuses it (no 20 s rebuild) and renders the same first frame."""
+    from iscm_torchrl import envs
+
+    first = []
+    for _ in range(2):
+        e = make_env("push_out_ceramic", sound=False, seed=3)
+        first.append(e.reset()["pixels"])
+        e.close()
+    assert len(envs._KEPT_RENDER_SYSTEMS) == 1
+    assert torch.equal(first[0], first[1])
