@@ -86,7 +86,17 @@ def _fake_run(root: Path, agent: str, seed: int, level: float) -> None:
     (path / "provenance.json").write_text(json.dumps([{"commit": "abc123", "machine": "test box"}]))
 
 
-def test_report_from_synthetic_runs(tmp_path):
+@pytest.fixture
+def few_resamples(monkeypatch):
+    """200 bootstrap resamples in place of the report's 2,000: the tests of a report's layout and
+    numbers below check what a resample count does not change (the committed pages' rebuild keeps
+    2,000), and the resamples are most of a report's time."""
+    from iscm_torchrl.study import rl_stats
+
+    monkeypatch.setattr(rl_stats, "REPS", 200)
+
+
+def test_report_from_synthetic_runs(tmp_path, few_resamples):
     root = tmp_path / "runs"
     for seed in range(3):
         for agent, level in (("ddpg", -1.0), ("ddpg_enc", -0.9), ("icm", -0.5), ("iscm", 0.0), ("iscm_reg", 0.0)):
@@ -118,7 +128,7 @@ def test_report_from_synthetic_runs(tmp_path):
     assert verdicts["Sec. IV: with sound the agent interacts more with the objects"].startswith("holds")
 
 
-def test_round3_page_has_the_control_the_random_anchor_and_round2_beside(tmp_path):
+def test_round3_page_has_the_control_the_random_anchor_and_round2_beside(tmp_path, few_resamples):
     """Round 3's page (preset=round3): the control ICM-Random-PR as a variant, its pre-training as the
     uniform-random-actions row and anchor of the claims about interaction, and round 2's verdicts
     (docs/results.md's own claims table, not the round-1 tables it quotes) and tables beside."""
@@ -182,7 +192,7 @@ def test_the_number_of_seeds_is_the_widest_sweep_that_started_a_run(tmp_path):
     assert Study.load(root, "cpu").seeds() == 1
 
 
-def test_a_figure_with_nothing_to_draw_is_not_left_from_an_earlier_build(tmp_path):
+def test_a_figure_with_nothing_to_draw_is_not_left_from_an_earlier_build(tmp_path, few_resamples):
     root, out = tmp_path / "runs", tmp_path / "docs"
     for seed in range(2):
         _fake_run(root, "icm", seed, 0.0)
@@ -276,7 +286,7 @@ def test_iqm_and_probability_of_improvement_by_hand():
     assert probability_of_improvement(b, a)[0] == pytest.approx(1 - (2 + 2.5 + 3) / 9)
 
 
-def test_the_report_is_the_same_bytes_twice(tmp_path):
+def test_the_report_is_the_same_bytes_twice(tmp_path, few_resamples):
     root = tmp_path / "runs"
     for seed in range(2):
         for agent, level in (("ddpg", -1.0), ("iscm", 0.0)):

@@ -41,10 +41,11 @@ def _clean(values) -> np.ndarray:
     return v[~np.isnan(v)]
 
 
-def iqm_interval(values, reps: int = REPS) -> tuple[float, float, float]:
+def iqm_interval(values, reps: int | None = None) -> tuple[float, float, float]:
     """Interquartile mean of one score a seed and its 95% stratified-bootstrap interval
-    (``point, low, high``; the interval NaN with fewer than 2 seeds)."""
-    return _iqm_interval(tuple(_clean(values).tolist()), reps)
+    (``point, low, high``; the interval NaN with fewer than 2 seeds) over ``reps`` resamples (default
+    ``REPS``, read at the call: a test of the report's layout may lower it)."""
+    return _iqm_interval(tuple(_clean(values).tolist()), reps or REPS)
 
 
 @functools.lru_cache(maxsize=None)  # a report asks for the same numbers in a table and a figure
@@ -63,10 +64,10 @@ def _iqm_interval(values: tuple[float, ...], reps: int) -> tuple[float, float, f
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
-def probability_of_improvement(a, b, reps: int = REPS) -> tuple[float, float, float]:
+def probability_of_improvement(a, b, reps: int | None = None) -> tuple[float, float, float]:
     """P(a > b): the chance that a seed of ``a`` scores above a seed of ``b`` (ties count half),
-    with its 95% stratified-bootstrap interval (``point, low, high``)."""
-    return _probability_of_improvement(tuple(_clean(a).tolist()), tuple(_clean(b).tolist()), reps)
+    with its 95% stratified-bootstrap interval (``point, low, high``; ``reps`` as for :func:`iqm_interval`)."""
+    return _probability_of_improvement(tuple(_clean(a).tolist()), tuple(_clean(b).tolist()), reps or REPS)
 
 
 @functools.lru_cache(maxsize=None)
