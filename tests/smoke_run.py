@@ -1,6 +1,6 @@
 """What a finished trainer run at the smoke preset must hold: its stages, frames, updates, checkpoints,
-evaluations, provenance and the logs of each stage (shared by the trainer's tests and the README's
-sweep command, which runs ICM and ISCM at this preset)."""
+evaluations, provenance and the logs of each stage (shared by the trainer's smoke test and the README's
+sweep commands' tests, which run ICM, ISCM and DDPG at this preset)."""
 
 import json
 from pathlib import Path
@@ -8,8 +8,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from iscm_torchrl.study.variants import AGENT_STAGES
+
 SMOKE = yaml.safe_load((Path(__file__).resolve().parents[1] / "iscm_torchrl/configs/preset/smoke.yaml").read_text())
-STAGES = {"ddpg": ["finetune_scratch"], "ddpg_enc": ["finetune_scratch"], "icm_random": ["pretrain", "finetune_pr"]}
 
 
 def read_csv(path: Path) -> list[tuple[int, float]]:
@@ -20,7 +21,7 @@ def read_csv(path: Path) -> list[tuple[int, float]]:
 def check_smoke_run(run_dir: Path, agent: str) -> None:
     """``run_dir`` holds ``agent``'s whole run at the smoke preset, started once."""
     summary = json.loads((run_dir / "summary.json").read_text())
-    stages = STAGES.get(agent, ["pretrain", "finetune_full", "finetune_pr"])
+    stages = list(AGENT_STAGES[agent])
     assert sorted(summary) == sorted(stages)
     for stage in stages:
         frames = SMOKE["pretrain_frames"] if stage == "pretrain" else SMOKE["finetune_frames"]
