@@ -33,6 +33,8 @@ import matplotlib
 import pytest
 import yaml
 
+from iscm_torchrl.study.variants import AGENT_STAGES
+
 from .smoke_run import SMOKE, check_smoke_run
 
 REPO = Path(__file__).resolve().parents[1]
@@ -41,8 +43,6 @@ VENV_PYTHON = REPO / ".venv" / "bin" / "python"
 PY = str(VENV_PYTHON) if VENV_PYTHON.exists() else sys.executable
 TIMEOUT = 1200
 SMALL = {"threads": "1", "progress": "false"}  # appended to the trainer's commands
-AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",)}  # else the three below
-CURIOSITY_STAGES = ("pretrain", "finetune_full", "finetune_pr")
 
 
 # -- the README's commands ------------------------------------------------------------------------
@@ -144,7 +144,7 @@ def check_run(path: Path, agent: str, stages: tuple | None = None) -> dict:
     """A finished trainer run in ``path``: its files and every stage of ``agent`` (or ``stages``) at the
     smoke frames."""
     summary = json.loads((path / "summary.json").read_text())
-    stages = stages or AGENT_STAGES.get(agent, CURIOSITY_STAGES)
+    stages = stages or AGENT_STAGES[agent]
     assert set(summary) == set(stages)
     for stage in stages:
         expect = SMOKE["pretrain_frames"] if stage == "pretrain" else SMOKE["finetune_frames"]
