@@ -15,12 +15,13 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from iscm_torchrl.materials import MATERIAL_NAMES
-from iscm_torchrl.trainer.config_check import check_output_file, check_seed, hydra_command
+from iscm_torchrl.trainer.config_check import check_output_file, check_scene, check_seed, hydra_command
 
 
 def demo(cfg: DictConfig) -> None:
     """Run the command on ``cfg`` (configs/demo.yaml)."""
     check_seed(cfg.seed)
+    check_scene(cfg)
     if cfg.frames_png:
         check_output_file(Path(cfg.frames_png), "frames_png")
     # The simulator stack loads after the checks, so that bad input is refused in a moment.
@@ -30,9 +31,9 @@ def demo(cfg: DictConfig) -> None:
     from iscm_torchrl.media import save_frame_strip
     from iscm_torchrl.tasks import PARTNER_NAMES
     from iscm_torchrl.tasks.scripted import scripted_push_actions
+    from iscm_torchrl.trainer.build import env_kwargs
 
-    env = make_env(cfg.task.env_id, seed=cfg.seed, control_mode=cfg.task.control_mode,
-                   cube_masses=str(cfg.task.cube_masses))
+    env = make_env(cfg.task.env_id, seed=cfg.seed, **env_kwargs(cfg, cfg.task))
     td = env.reset()
     names = [MATERIAL_NAMES[i] for i in td["material_id"][0].tolist()]
     print(f"{cfg.task.env_id}, seed {cfg.seed}: cubes {', '.join(names)}")

@@ -250,7 +250,9 @@ def make_env(task: str, *, num_envs: int = 1, device: str | torch.device | None 
             raise ValueError(f"{env_id} gives no contact impulses ({', '.join(missing)} missing): use sound=False, "
                              "or attach them with iscm_torchrl.tasks.attach_contact_impulses and compose "
                              "iscm_torchrl.transforms.sound_transforms yourself")
-        transforms += sound_transforms(control_freq=base.maniskill_env.control_freq, seed=seed)
+        # a PushOut task's cubes ring at their own edge's modes; a stock task's at ImpactAudio's default
+        size = {"cube_size": base.maniskill_env.cube_size} if hasattr(base.maniskill_env, "cube_size") else {}
+        transforms += sound_transforms(control_freq=base.maniskill_env.control_freq, seed=seed, **size)
     if frame_stack > 1:
         images = (["pixels"] if "pixels" in base.observation_spec.keys() else []) + (["spectrogram"] if sound else [])
         if images:

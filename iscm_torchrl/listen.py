@@ -12,7 +12,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from iscm_torchrl.trainer.config_check import ConfigError, check_output_file, check_seed, hydra_command
+from iscm_torchrl.trainer.config_check import ConfigError, check_output_file, check_scene, check_seed, hydra_command
 
 
 def listen(cfg: DictConfig) -> None:
@@ -20,6 +20,7 @@ def listen(cfg: DictConfig) -> None:
     import imageio.v2 as imageio
 
     check_seed(cfg.seed)
+    check_scene(cfg)
     if not cfg.out:
         raise ConfigError(f"out must be a path prefix (it writes <out>.wav and <out>.png), got {cfg.out!r}")
     for suffix in (".wav", ".png"):
@@ -30,9 +31,9 @@ def listen(cfg: DictConfig) -> None:
     from iscm_torchrl.envs import make_env
     from iscm_torchrl.media import frames_and_spectrograms, write_wav
     from iscm_torchrl.tasks.scripted import scripted_policy
+    from iscm_torchrl.trainer.build import env_kwargs
 
-    env = make_env(cfg.task.env_id, seed=cfg.seed, frame_stack=1, control_mode=cfg.task.control_mode,
-                   cube_masses=str(cfg.task.cube_masses))
+    env = make_env(cfg.task.env_id, seed=cfg.seed, frame_stack=1, **env_kwargs(cfg, cfg.task))
     audio_tf = env.transform[0]
     torch.manual_seed(cfg.seed)
     td = env.reset()

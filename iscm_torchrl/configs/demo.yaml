@@ -2,6 +2,7 @@
 defaults:
   - demo_schema                # the types (configs/schema.py)
   - task: push_out_three
+  - scene: default            # the scene of both stages (scene=round3: rounds 2-3's env)
   - _self_
   - override hydra/job_logging: disabled
 

@@ -18,8 +18,10 @@ from typing import Any, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from iscm_torchrl.scene import ALLOWED, SceneSettings
+
 __all__ = ["AgentConfig", "ListenConfig", "DemoConfig", "PresetConfig", "ProbeConfig", "RecordConfig", "ReportConfig",
-           "StudyConfig", "TaskConfig", "TrainConfig"]
+           "SceneConfig", "StudyConfig", "TaskConfig", "TrainConfig"]
 
 
 # The values a key allows (hydra refuses the rest). Each member's value is its name.
@@ -36,7 +38,11 @@ RAdamStep = StrEnum("RAdamStep", "fused foreach", module=__name__)
 UpdateSteps = StrEnum("UpdateSteps", "sequential joint", module=__name__)
 CriticRegression = StrEnum("CriticRegression", "heads min", module=__name__)
 Acting = StrEnum("Acting", "policy random", module=__name__)
-CubeMasses = StrEnum("CubeMasses", "real reference", module=__name__)
+# The scene's string settings, with the values iscm_torchrl.scene allows.
+CubeMasses, CubeLayout, IKMode, ArmSpeed, GripperMap = (
+    StrEnum(name, " ".join(ALLOWED[key]), module=__name__)
+    for name, key in (("CubeMasses", "cube_masses"), ("CubeLayout", "cube_layout"), ("IKMode", "ik"),
+                      ("ArmSpeed", "arm_speed"), ("GripperMap", "gripper")))
 ListenPolicy = StrEnum("ListenPolicy", "scripted random", module=__name__)
 # A trained stage: the name of its checkpoints, logs and summary entry. The order is the trainer's:
 # a stage's env seed is ``seed + 1000 * index``.
@@ -45,13 +51,29 @@ StageName = StrEnum("StageName", "pretrain finetune_full finetune_pr finetune_sc
 
 @dataclass
 class TaskConfig:
-    """A ``task/`` option: the ManiSkill env id, its control mode, episode length (steps) and cube masses."""
+    """A ``task/`` option: the ManiSkill env id, its control mode and episode length (steps)."""
 
     name: str = MISSING
     env_id: str = MISSING
     control_mode: str = MISSING
     max_episode_steps: int = MISSING
-    cube_masses: CubeMasses = CubeMasses.real  # a default: configs written before 2026-12-21 have none
+
+
+_SCENE = SceneSettings()
+
+
+@dataclass
+class SceneConfig:
+    """The ``scene`` node: the PushOut scene of both stages (:class:`iscm_torchrl.scene.SceneSettings`,
+    whose defaults these are; ``scene=round3`` the env of rounds 2-3). Lengths in metres."""
+
+    cube_size: float = _SCENE.cube_size
+    cube_masses: CubeMasses = CubeMasses[_SCENE.cube_masses]
+    cube_layout: CubeLayout = CubeLayout[_SCENE.cube_layout]
+    ik: IKMode = IKMode[_SCENE.ik]
+    ee_floor: float = _SCENE.ee_floor
+    arm_speed: ArmSpeed = ArmSpeed[_SCENE.arm_speed]
+    gripper: GripperMap = GripperMap[_SCENE.gripper]
 
 
 @dataclass
@@ -133,6 +155,7 @@ class TrainConfig:
     """``python -m iscm_torchrl.train`` (configs/config.yaml)."""
 
     task: TaskConfig = MISSING
+    scene: SceneConfig = field(default_factory=SceneConfig)
     agent: AgentConfig = MISSING
     preset: PresetConfig = MISSING
     stage: Stage = MISSING
@@ -156,6 +179,7 @@ class StudyConfig:
 
     preset: PresetConfig = MISSING
     task: TaskConfig = MISSING
+    scene: SceneConfig = field(default_factory=SceneConfig)
     seeds: int = MISSING
     agents: List[str] = MISSING
     finetune_task: str = MISSING
@@ -198,6 +222,7 @@ class DemoConfig:
     """``python -m iscm_torchrl.demo`` (configs/demo.yaml)."""
 
     task: TaskConfig = MISSING
+    scene: SceneConfig = field(default_factory=SceneConfig)
     seed: int = MISSING
     frames_png: str = MISSING
 
@@ -207,6 +232,7 @@ class ListenConfig:
     """``python -m iscm_torchrl.listen`` (configs/listen.yaml)."""
 
     task: TaskConfig = MISSING
+    scene: SceneConfig = field(default_factory=SceneConfig)
     seed: int = MISSING
     policy: ListenPolicy = MISSING
     out: str = MISSING

@@ -3,6 +3,7 @@ defaults:
   - study_schema               # the types (configs/schema.py)
   - preset: cpu                      # smoke | cpu | study (round 2) | round3 | paper (the trainer's presets)
   - task: push_out_three             # pre-training task
+  - scene: default            # the scene of both stages (scene=round3: rounds 2-3's env)
   - _self_
   - override hydra/job_logging: disabled
 

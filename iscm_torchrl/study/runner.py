@@ -26,10 +26,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from iscm_torchrl.study.variants import AGENT_STAGES
-from iscm_torchrl.trainer.config_check import ConfigError, check_writable_dir
+from iscm_torchrl.trainer.config_check import ConfigError, check_scene, check_writable_dir
 
 
 def run_dir(root: str | Path, preset: str, agent: str, seed: int | str) -> Path:
@@ -55,6 +55,7 @@ def train_command(cfg: DictConfig) -> list[str]:
     command = [sys.executable, "-m", "iscm_torchrl.train", "-m", f"seed={seeds}", f"agent={','.join(cfg.agents)}",
                f"preset={cfg.preset.name}", f"task={cfg.task.name}", f"finetune_task={cfg.finetune_task}",
                "preset.finetune_inits=[full,pr]",  # every variant (the cpu preset's main job runs pr alone)
+               *scene_overrides(cfg),
                "resume=true", f"progress={str(bool(cfg.progress)).lower()}",
                f"run_dir='{run_dir(cfg.root, cfg.preset.name, '${agent.name}', '${seed}')}'",
                f"export_dir='{run_dir(cfg.results, cfg.preset.name, '${agent.name}', '${seed}')}'",
@@ -65,14 +66,21 @@ def train_command(cfg: DictConfig) -> list[str]:
     return command
 
 
+def scene_overrides(cfg: DictConfig) -> list[str]:
+    """The study's scene as the trainer's ``scene.<setting>=<value>`` arguments, every setting named."""
+    scene = OmegaConf.to_container(cfg.scene, resolve=True, enum_to_str=True)
+    return [f"scene.{key}={value}" for key, value in scene.items()]
+
+
 def check_study(cfg: DictConfig) -> None:
-    """Raise ConfigError naming a bad ``seeds`` or ``agents`` value and what is allowed."""
+    """Raise ConfigError naming a bad ``seeds``, ``agents`` or ``scene`` value and what is allowed."""
     if cfg.seeds < 1:
         raise ConfigError(f"seeds must be a whole number of at least 1, got {cfg.seeds!r}")
     for key in ("root", "results"):
         check_writable_dir(Path(cfg[key]), key)
     if cfg.jobs < 1:
         raise ConfigError(f"jobs must be a whole number of at least 1, got {cfg.jobs!r}")
+    check_scene(cfg)
     unknown = [a for a in cfg.agents if a not in AGENT_STAGES]
     if unknown or not cfg.agents:
         raise ConfigError(f"unknown agents {list(unknown)}; allowed: a non-empty list of {', '.join(AGENT_STAGES)}")

@@ -2,15 +2,18 @@
 
 **Task description.** A table top at z = 0 carries a red ring of radius 0.2 m (visual only,
 no collision) centred at the world origin, 0.35 m in front of the robot base. Cubes of edge
-:data:`CUBE_SIZE` made of wood, metal or ceramic (friction and restitution from
-:mod:`iscm_torchrl.materials`; masses from real densities, or the reference env's 0.1, 2 and 1 kg with
-``cube_masses="reference"``) start inside it. One 84x84 RGB camera stands where the reference env's
-does, beyond the circle 0.79 m above the table, looking back at the circle's centre 66 degrees down;
-a microphone sits beside it (:attr:`PushOutEnv.mic_position`).
+``cube_size`` (default :data:`CUBE_SIZE`) made of wood, metal or ceramic (friction and restitution
+from :mod:`iscm_torchrl.materials`; the reference env's masses, 0.1, 2 and 1 kg, whatever the size, or
+real densities times the volume with ``cube_masses="real"``) start inside it. One 84x84 RGB camera
+stands where the reference env's does, beyond the circle 0.79 m above the table, looking back at the
+circle's centre 66 degrees down; a microphone sits beside it (:attr:`PushOutEnv.mic_position`).
 
-**Randomisations.** One cube: uniform in the disc of radius 0.1 m around the centre. Three cubes:
-at (+0.1, +0.1), (-0.1, +0.1) and (0, -0.1) m, each with a uniform jitter of +-1 cm. Yaw uniform in
-[0, pi/2). The robot starts at its ``rest`` keyframe.
+**Randomisations.** ``cube_layout="reference"`` (the reference env's): one cube at a uniform angle
+and a radius uniform in [0, 0.1] m around the centre; three cubes at fixed spots, wood (+0.1, -0.1),
+ceramic (+0.1, +0.1), metal (-0.1, 0) m (base frame (0.45, -0.10), (0.45, 0.10), (0.25, 0)); no yaw.
+``cube_layout="jittered"`` (ours before 2026-12-25): one cube uniform over the disc of radius 0.1 m;
+three at (+0.1, +0.1), (-0.1, +0.1) and (0, -0.1) m (wood, metal, ceramic: the reference's turned 90
+degrees), each jittered +-1 cm; yaw uniform in [0, pi/2). The robot starts at its ``rest`` keyframe.
 
 **Success.** Every cube's centre is outside the circle in xy (a cube that fell off the table
 counts). Sparse reward -1/50 per step plus 1 at success; terminated at success, truncated at 50
@@ -21,6 +24,11 @@ step's substeps) and, per substep, ``impact_impulse_substeps``, ``impact_partner
 [N, C, S] (see :mod:`iscm_torchrl.tasks.contact_impulses`), with ``material_id`` and
 ``mic_distance`` [N, C], and ``cube_displacement`` [N, C] (m, each cube's xy distance from where
 the episode placed it: how far exploration moved it).
+
+**Settings** (keyword arguments of ``gym.make``, each defaulting to the reference's fact or, where the
+reference leaves it open, to the calibration's choice, docs/results_notes.md): ``cube_size``,
+``cube_masses``, ``cube_layout``, and the robot's ``ik``, ``ee_floor``, ``arm_speed`` and ``gripper``
+(:func:`~iscm_torchrl.tasks.robots.open_manipulator_p.configured_agent`).
 
 Registered tasks: ``PushOutThree-v1`` (wood, metal, ceramic), ``PushOutWood-v1``,
 ``PushOutMetal-v1``, ``PushOutCeramic-v1``.
@@ -42,11 +50,12 @@ from mani_skill.utils.structs import Actor, Pose
 from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
 from iscm_torchrl.materials import get_material
+from iscm_torchrl.scene import SceneSettings, scene_keys
 
 from .contact_impulses import ContactImpulseRecorder
-from .robots.open_manipulator_p import OpenManipulatorP
+from .robots.open_manipulator_p import OpenManipulatorP, configured_agent
 
-CUBE_SIZE = 0.045  # m, edge length of every cube
+CUBE_SIZE = SceneSettings.cube_size  # m, the default edge length of every cube
 CIRCLE_RADIUS = 0.2  # m
 ROBOT_BASE_X = -0.35  # m, robot base in front of (behind) the circle centre at the origin
 # The camera stands where the reference env's does (ManipulateSound, manipulation.py): beyond the
@@ -57,7 +66,8 @@ TABLE_HALF_SIZE = (0.55, 0.6)  # m, table top from x = -0.6 to 0.5 and y = -0.6 
 TABLE_CENTRE_X = -0.05
 TABLE_HEIGHT = 0.75  # m, the floor is this far below the table top
 MAX_EPISODE_STEPS = 50
-CUBE_MASSES = ("real", "reference")
+# m, world frame: the reference env's three-cube spots by material (ManipulateSound manipulation.py)
+REFERENCE_THREE_XY = {"wood": (0.10, -0.10), "ceramic": (0.10, 0.10), "metal": (-0.10, 0.0)}
 # Restitution acts only above this approach speed (PhysX's default, 2 m/s, would silence every
 # tabletop impact: a 2 cm drop lands at 0.63 m/s).
 BOUNCE_THRESHOLD = 0.2  # m/s
@@ -78,27 +88,30 @@ def check_action(action: Any) -> None:
 class PushOutEnv(BaseEnv):
     """Base of the PushOut tasks; subclasses set :attr:`cube_material_names` (and register)."""
 
-    SUPPORTED_ROBOTS = ["open_manipulator_p"]
+    # The robot is the OpenManipulator-Pro of this task's settings (configured_agent), a class of its own.
     SUPPORTED_REWARD_MODES = ("sparse", "none")
     agent: OpenManipulatorP
 
     cube_material_names: tuple[str, ...] = ()
-    # Reference positions (m) of the cubes; a single cube is placed at random instead.
-    three_cube_xy = ((0.1, 0.1), (-0.1, 0.1), (0.0, -0.1))
-    jitter = 0.01  # m
+    # The jittered layout's three spots (m), in cube order; a single cube is placed at random instead.
+    jittered_three_xy = ((0.1, 0.1), (-0.1, 0.1), (0.0, -0.1))
+    jitter = 0.01  # m, the jittered layout's
     single_cube_radius = 0.1  # m
     mic_position = (CAMERA_EYE[0], 0.05, CAMERA_EYE[2])  # m, beside the camera
 
-    def __init__(self, *args, robot_uids: str = "open_manipulator_p", obs_mode: str = "rgb",
-                 reward_mode: str = "sparse", cube_masses: str = "real", **kwargs):
-        """``cube_masses``: ``"real"`` (each material's density times the cube's volume: wood 64 g,
-        ceramic 219 g, metal 715 g) or ``"reference"`` (the reference env's masses, set whatever the
-        size: :attr:`iscm_torchrl.materials.Material.reference_mass`)."""
+    def __init__(self, *args, robot_uids=None, obs_mode: str = "rgb", reward_mode: str = "sparse", **kwargs):
+        """Keyword arguments named as :class:`~iscm_torchrl.scene.SceneSettings`' fields set the scene
+        (``cube_size``, ``cube_masses``, ``cube_layout``, and the robot's ``ik``, ``ee_floor``,
+        ``arm_speed``, ``gripper``: :func:`~iscm_torchrl.tasks.robots.open_manipulator_p.configured_agent`,
+        used when ``robot_uids`` is left out); the rest go to ManiSkill's ``BaseEnv``."""
         if not self.cube_material_names:
             raise TypeError(f"{type(self).__name__} sets no cube_material_names; use a registered PushOut task")
-        if cube_masses not in CUBE_MASSES:
-            raise ValueError(f"cube_masses={cube_masses!r}; allowed: {', '.join(CUBE_MASSES)}")
-        self.cube_masses = cube_masses
+        self.scene_settings = SceneSettings(**{k: kwargs.pop(k) for k in scene_keys() if k in kwargs})
+        s = self.scene_settings
+        if robot_uids is None:
+            robot_uids = configured_agent(ik=s.ik, ee_floor=float(s.ee_floor), arm_speed=s.arm_speed,
+                                          gripper=s.gripper)
+        self.cube_size, self.cube_masses, self.cube_layout = float(s.cube_size), s.cube_masses, s.cube_layout
         self.cube_materials: list[str] = list(self.cube_material_names)
         self.cubes: list[Actor] = []
         self._cube_start_xy: torch.Tensor | None = None  # [N, C, 2], m, set at each episode's start
@@ -144,9 +157,9 @@ class PushOutEnv(BaseEnv):
         for i, name in enumerate(self.cube_materials):
             m = get_material(name)
             phys = sapien.physx.PhysxMaterial(m.static_friction, m.dynamic_friction, m.restitution)
-            density = m.density if self.cube_masses == "real" else m.reference_mass / CUBE_SIZE**3
-            self.cubes.append(self._build_box(f"cube_{i}_{name}", (CUBE_SIZE / 2,) * 3, m.color, phys, "dynamic",
-                                              (0.0, 0.3 * i, CUBE_SIZE / 2), density=density))
+            density = m.density if self.cube_masses == "real" else m.reference_mass / self.cube_size**3
+            self.cubes.append(self._build_box(f"cube_{i}_{name}", (self.cube_size / 2,) * 3, m.color, phys,
+                                              "dynamic", (0.0, 0.3 * i, self.cube_size / 2), density=density))
         self.impulses = ContactImpulseRecorder(
             self.scene, self.cubes, surfaces=[self.table, self.floor], robot_links=self.agent.robot.links,
             substeps=self._sim_steps_per_control, materials=self.cube_materials, mic_position=self.mic_position)
@@ -166,18 +179,11 @@ class PushOutEnv(BaseEnv):
             # reset sub-scenes, and a seed fixes every episode that follows it.
             rng = self._batched_episode_rng[env_idx.cpu().numpy()]
             u = torch.from_numpy(rng.uniform(size=(n_cubes, 3))).float().reshape(b, n_cubes, 3).to(self.device)
-            if n_cubes == 1:
-                r = self.single_cube_radius * torch.sqrt(u[..., 0])
-                phi = 2 * np.pi * u[..., 1]
-                xy = torch.stack([r * torch.cos(phi), r * torch.sin(phi)], dim=-1)
-            else:
-                ref = torch.tensor(self.three_cube_xy[:n_cubes], dtype=torch.float32)
-                xy = ref + (u[..., :2] * 2 - 1) * self.jitter
-            yaw = u[..., 2] * (np.pi / 2)
+            xy, yaw = self._cube_layout_xy_yaw(u)
             for i, cube in enumerate(self.cubes):
                 half = yaw[:, i] / 2
                 q = torch.stack([torch.cos(half), torch.zeros(b), torch.zeros(b), torch.sin(half)], -1)
-                p = torch.cat([xy[:, i], torch.full((b, 1), CUBE_SIZE / 2)], dim=-1)
+                p = torch.cat([xy[:, i], torch.full((b, 1), self.cube_size / 2)], dim=-1)
                 cube.set_pose(Pose.create_from_pq(p=p, q=q))
                 cube.set_linear_velocity(torch.zeros(b, 3))
                 cube.set_angular_velocity(torch.zeros(b, 3))
@@ -185,6 +191,22 @@ class PushOutEnv(BaseEnv):
                 self._cube_start_xy = torch.zeros(self.num_envs, n_cubes, 2)
             self._cube_start_xy[env_idx] = xy
             self.impulses.reset(env_idx)
+
+    def _cube_layout_xy_yaw(self, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The cubes' start centres [B, C, 2] (m) and yaws [B, C] (rad) from uniform draws ``u`` [B, C, 3]."""
+        reference = self.cube_layout == "reference"
+        if len(self.cubes) == 1:
+            # The reference draws the radius uniformly (denser near the centre); ours was uniform over the disc.
+            r = self.single_cube_radius * (u[..., 0] if reference else torch.sqrt(u[..., 0]))
+            phi = 2 * np.pi * u[..., 1]
+            xy = torch.stack([r * torch.cos(phi), r * torch.sin(phi)], dim=-1)
+        elif reference:
+            xy = torch.tensor([REFERENCE_THREE_XY[m] for m in self.cube_materials]).expand_as(u[..., :2])
+        else:
+            ref = torch.tensor(self.jittered_three_xy[:len(self.cubes)], dtype=torch.float32)
+            xy = ref + (u[..., :2] * 2 - 1) * self.jitter
+        yaw = torch.zeros_like(u[..., 2]) if reference else u[..., 2] * (np.pi / 2)
+        return xy, yaw
 
     def step(self, action):
         check_action(action)

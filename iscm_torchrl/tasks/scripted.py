@@ -13,9 +13,11 @@ import torch
 
 from .push_out import PushOutEnv
 
-# Tool height (m) and steps spent moving to each waypoint: above, down, push, up (at the actuators'
-# speeds: 16 steps a cube, so that three fit in an episode's 50).
-_PHASES = ((0.08, 6), (0.03, 3), (0.03, 5), (0.08, 2))
+# Tool height (m above the cube's top; "low": half the cube's height, clipped to the box's floor)
+# and steps spent moving to each waypoint: above, down, push, up (at the actuators' speeds: 16 steps
+# a cube, so that three fit in an episode's 50).
+_CLEARANCE = 0.035
+_PHASES = (("above", 6), ("low", 3), ("low", 5), ("above", 2))
 _BEHIND = 0.06  # m, from the cube centre to the tool before the push
 _PUSH_Y = 0.30  # m, |y| the tool pushes to (clipped to the workspace)
 
@@ -23,12 +25,14 @@ _PUSH_Y = 0.30  # m, |y| the tool pushes to (clipped to the workspace)
 def scripted_push_actions(env: PushOutEnv) -> list[torch.Tensor]:
     """``pd_ee_pos`` actions [N, 4] that push each cube of ``env`` out sideways, in cube order."""
     actions = []
+    heights = {"above": env.cube_size + _CLEARANCE, "low": env.cube_size / 2}
     for cube in env.cubes:
         p = cube.pose.p  # [N, 3]
         side = torch.where(p[:, 1] >= 0, 1.0, -1.0)
         start_y = p[:, 1] - side * _BEHIND
-        for k, (z, steps) in enumerate(_PHASES):
+        for k, (height, steps) in enumerate(_PHASES):
             y = start_y if k < 2 else side * _PUSH_Y
+            z = heights[height]
             target = torch.stack([p[:, 0], y, torch.full_like(y, z)], dim=-1)
             actions += [env.agent.ee_pos_action(target)] * steps
     return actions

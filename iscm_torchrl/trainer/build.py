@@ -9,6 +9,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from iscm_torchrl.configs.schema import TaskConfig
+from iscm_torchrl.scene import SceneSettings
 from iscm_torchrl.trainer import checkpoint
 from iscm_torchrl.trainer.config_check import CONFIG_DIR
 
@@ -18,14 +19,30 @@ def task_config(name: str) -> DictConfig:
     return OmegaConf.merge(OmegaConf.structured(TaskConfig), OmegaConf.load(CONFIG_DIR / "task" / f"{name}.yaml"))
 
 
+def scene_kwargs(cfg: DictConfig) -> dict:
+    """``gym.make``'s scene keyword arguments of a run's config (its ``scene`` node). A config written
+    before 2026-12-25 has none: it ran on round 3's env (``configs/scene/round3.yaml``), with its
+    task's ``cube_masses``."""
+    scene = cfg.get("scene")
+    if scene is None:
+        scene = OmegaConf.load(CONFIG_DIR / "scene" / "round3.yaml")
+        scene.cube_masses = cfg.task.get("cube_masses", scene.cube_masses)
+    return SceneSettings(**OmegaConf.to_container(scene, resolve=True, enum_to_str=True)).kwargs()
+
+
+def env_kwargs(cfg: DictConfig, task: DictConfig) -> dict:
+    """``make_env``'s keyword arguments for ``task`` in the run ``cfg``: its control mode and the scene."""
+    return dict(control_mode=task.control_mode, **scene_kwargs(cfg))
+
+
 def build_env(cfg: DictConfig, task: DictConfig, sound: bool, seed: int):
     """The TorchRL env of a stage, with episode returns summed (``episode_reward``)."""
     from torchrl.envs import RewardSum
 
     from iscm_torchrl.envs import make_env
 
-    env = make_env(task.env_id, sound=sound, seed=seed, control_mode=task.control_mode,
-                   cube_masses=str(task.cube_masses), num_envs=int(cfg.env.num_envs), device=cfg.env.device)
+    env = make_env(task.env_id, sound=sound, seed=seed, num_envs=int(cfg.env.num_envs), device=cfg.env.device,
+                   **env_kwargs(cfg, task))
     env.append_transform(RewardSum())
     return env
 

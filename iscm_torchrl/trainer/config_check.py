@@ -19,16 +19,15 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 import iscm_torchrl.configs  # noqa: F401  (registers the configs' types in hydra's ConfigStore)
 
-__all__ = ["ConfigError", "check_argv", "check_config", "check_output_file", "check_seed", "check_writable_dir",
-           "exit_on_config_error", "run_checked", "GROUPS"]
+__all__ = ["ConfigError", "check_argv", "check_config", "check_output_file", "check_scene", "check_seed",
+           "check_writable_dir", "exit_on_config_error", "run_checked"]
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
-GROUPS = ("task", "agent", "preset")
 POSITIVE = ("pretrain_frames", "finetune_frames", "frames_per_batch", "batch_size", "buffer_size", "n_step",
             "update_every", "eval_every", "log_every", "eval_episodes", "checkpoint_every", "hidden")
 
@@ -158,7 +157,7 @@ def check_argv(argv: list[str], config_dir: Path) -> None:
     Comma lists (hydra multirun sweeps) are checked option by option.
     """
     for arg in argv:
-        m = re.fullmatch(r"\+?(task|agent|preset|finetune_task)=(.*)", arg)
+        m = re.fullmatch(r"\+?(task|scene|agent|preset|finetune_task)=(.*)", arg)
         if not m:
             continue
         key, value = m.groups()
@@ -167,6 +166,17 @@ def check_argv(argv: list[str], config_dir: Path) -> None:
         for option in value.split(","):
             if option not in allowed:
                 raise ConfigError(f"unknown {key} {option!r}; allowed: {', '.join(allowed)}")
+
+
+def check_scene(cfg: DictConfig) -> None:
+    """Raise ConfigError naming a ``scene`` setting outside what :class:`iscm_torchrl.scene.SceneSettings`
+    allows (its ranges; hydra's schema refuses the rest)."""
+    from iscm_torchrl.scene import SceneSettings
+
+    try:
+        SceneSettings(**OmegaConf.to_container(cfg.scene, resolve=True, enum_to_str=True))
+    except ValueError as e:
+        raise ConfigError(f"scene.{e}") from None
 
 
 def check_config(cfg: DictConfig) -> None:
@@ -209,6 +219,7 @@ def check_config(cfg: DictConfig) -> None:
         raise ConfigError(f"env.num_envs={cfg.env.num_envs} needs ManiSkill's GPU simulator and CUDA, which this "
                           "machine lacks; use env.num_envs=1")
     _check_agent(cfg.agent)
+    check_scene(cfg)
     inits = [str(init) for init in cfg.preset.finetune_inits]
     if not inits or len(set(inits)) < len(inits):
         raise ConfigError(f"preset.finetune_inits must list full, pr or both, each once, got {inits!r}")

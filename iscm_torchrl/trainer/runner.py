@@ -15,7 +15,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from iscm_torchrl.trainer import checkpoint, provenance
-from iscm_torchrl.trainer.build import build_env, load_acting_policy, task_config
+from iscm_torchrl.trainer.build import build_env, load_acting_policy, scene_kwargs, task_config
 from iscm_torchrl.trainer.config_check import ConfigError, check_config, check_writable_dir
 from iscm_torchrl.trainer.export import PRETRAINED, export_small_files, restore_exported, same_summary
 from iscm_torchrl.trainer.stage import evaluate, run_stage
@@ -74,7 +74,7 @@ def check_snapshot(cfg: DictConfig, snapshot: Path, finished: bool = False) -> N
 
 
 def check_resume(cfg: DictConfig, run_dir: Path, option: str = "run_dir") -> None:
-    """Raise ConfigError where ``resume=true`` would continue a run made with another agent or preset
+    """Raise ConfigError where ``resume=true`` would continue a run made with another agent, preset or scene
     (``run_dir``: the run's directory, or with ``option="export_dir"`` the export it is restored from)."""
     saved = run_dir / "config.yaml"
     if not (cfg.resume and saved.exists()):
@@ -90,6 +90,11 @@ def check_resume(cfg: DictConfig, run_dir: Path, option: str = "run_dir") -> Non
             if name in now and now[name] != was:
                 raise ConfigError(f"{option} {run_dir} holds a run with {key}.{name}={was}; resume it with that "
                                   f"value (got {now[name]}) or pick another {option}")
+    was, now = scene_kwargs(old), scene_kwargs(cfg)
+    changed = [f"scene.{k}={was[k]}" for k in was if now[k] != was[k]]
+    if changed:
+        raise ConfigError(f"{option} {run_dir} holds a run in another scene ({', '.join(changed)}); resume it with "
+                          f"those settings or pick another {option}")
 
 
 def run(cfg: DictConfig) -> dict[str, Any]:

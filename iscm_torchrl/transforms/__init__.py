@@ -17,10 +17,11 @@ __all__ = ["IMPULSE_KEYS", "ImpactAudio", "Spectrogram", "SoundEvent", "sound_tr
 
 
 def sound_transforms(*, sample_rate: int = 16000, control_freq: int = 20, noise_floor_dbfs: float = -60.0,
-                     seed: int = 0) -> list[Transform]:
-    """ImpactAudio, Spectrogram and SoundEvent with one consistent noise floor, in order."""
+                     seed: int = 0, cube_size: float = 0.045) -> list[Transform]:
+    """ImpactAudio, Spectrogram and SoundEvent with one consistent noise floor, in order; ``cube_size``
+    (m) sets the cubes' mode frequencies."""
     return [
-        ImpactAudio(sample_rate, control_freq, noise_floor_dbfs=noise_floor_dbfs, seed=seed),
+        ImpactAudio(sample_rate, control_freq, noise_floor_dbfs=noise_floor_dbfs, seed=seed, cube_size=cube_size),
         Spectrogram(noise_floor_dbfs=noise_floor_dbfs),
         SoundEvent(noise_floor_dbfs=noise_floor_dbfs),
     ]

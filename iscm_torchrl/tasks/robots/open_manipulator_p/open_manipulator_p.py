@@ -1,6 +1,8 @@
 """The OpenManipulator-Pro agent (``open_manipulator_p``): a 6-DoF arm with a 2-finger gripper.
 
-Control modes (actions in [-1, 1], the gripper last: -1 closed, +1 open):
+Control modes (actions in [-1, 1], the gripper last: with ``gripper="reference"`` -1 is the most open
+and +1 a 5 cm narrower span that never closes, as the reference env's 20-55 degrees; with
+``gripper="closed_open"`` -1 closed, +1 open):
 
 - ``pd_ee_pos`` (default, as in the paper): absolute tool-centre-point targets ``[x, y, z]`` in
   :attr:`OpenManipulatorP.ee_workspace` (metres, robot base frame), solved for position only from the
@@ -8,12 +10,16 @@ Control modes (actions in [-1, 1], the gripper last: -1 closed, +1 open):
 - ``pd_ee_delta_pos``: tool-centre-point displacements of at most 0.05 m per step; 4-D.
 - ``pd_joint_delta_pos``: joint angle changes of at most 0.1 rad per step; 7-D.
 
-Every joint turns at most at its actuator's no-load speed (3.4-3.5 rad/s, :mod:`.urdf`).
+Every joint turns at most at its actuator's no-load speed (3.4-3.5 rad/s, :mod:`.urdf`), or, with
+``arm_speed="urdf"``, at the vendor URDF's 6.5 rad/s. :func:`configured_agent` gives the agent class
+of one choice of these settings (the IK's start and tilt term, the box's floor, the arm's speed, the
+gripper's map); the registered ``open_manipulator_p`` is the reference's choice.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import sapien
@@ -25,14 +31,22 @@ from mani_skill.agents.controllers import (
     PDEEPosControllerConfig,
     PDJointPosController,
     PDJointPosControllerConfig,
+    PDJointPosMimicController,
     PDJointPosMimicControllerConfig,
 )
 from mani_skill.agents.registration import register_agent
 
 from iscm_torchrl.materials import get_material
+from iscm_torchrl.scene import SceneSettings
 
-from .position_ik import position_ik
+from .position_ik import ORIENTATION_GAIN, position_ik
 from .urdf import JOINTS, URDF_PATH
+
+URDF_VELOCITY = 6.5  # rad/s, every arm joint's velocity limit in ROBOTIS's URDF
+EE_TOP = 0.15  # m, the box's ceiling (the reference's ACTION_RANGE_VEC height)
+# m, each finger's opening at gripper action -1 and +1 (reference map): most open, and 25 mm closer
+# each, the 5 cm narrower span of the reference's 20-55 degrees (outer span ~0.157 -> ~0.107 m).
+REFERENCE_FINGER_OPENING = (0.048, 0.023)
 
 
 class PDEEPosIKController(PDJointPosController):
@@ -63,7 +77,8 @@ class PDEEPosIKController(PDJointPosController):
         limits = self.articulation.get_qlimits()[0, self.active_joint_indices].cpu().numpy()
         self.ik = position_ik(self.config.urdf_path, self.config.ee_link, tuple(self.config.q_start),
                               tuple(limits[:, 0]), tuple(limits[:, 1]),
-                              tuple(self.config.pos_lower), tuple(self.config.pos_upper))
+                              tuple(self.config.pos_lower), tuple(self.config.pos_upper),
+                              orientation_gain=self.config.orientation_gain)
         self._dt = 1.0 / (self._sim_steps * self._control_freq)  # s, one physics substep
         self._max_dq = torch.tensor(self.config.joint_velocity, device=self.device) * self._dt  # [J], rad
 
@@ -98,15 +113,30 @@ class PDEEPosIKController(PDJointPosController):
 @dataclass
 class PDEEPosIKControllerConfig(PDJointPosControllerConfig):
     """``pos_lower``, ``pos_upper``: the tool-centre box (m, base frame); ``q_start``: the joint angles
-    (rad) every IK solve starts from; ``urdf_path`` and ``ee_link``: the chain; ``joint_velocity``: rad/s."""
+    (rad) every IK solve starts from; ``orientation_gain``: the solve's pull of the tool towards
+    straight down (0: position alone); ``urdf_path`` and ``ee_link``: the chain; ``joint_velocity``: rad/s."""
 
     pos_lower: tuple[float, float, float] = (0.0, 0.0, 0.0)
     pos_upper: tuple[float, float, float] = (0.0, 0.0, 0.0)
     q_start: tuple[float, ...] = ()
+    orientation_gain: float = 0.0
     urdf_path: str = ""
     ee_link: str = ""
     joint_velocity: tuple[float, ...] = ()  # rad/s, each joint's top speed
     controller_cls = PDEEPosIKController
+
+
+class ReversedMimicController(PDJointPosMimicController):
+    """The mimic gripper with its action reversed: -1 drives to ``upper``, +1 to ``lower``, so that a
+    map from most open (-1) to narrower (+1) keeps ManiSkill's ``lower`` < ``upper``."""
+
+    def set_action(self, action: torch.Tensor) -> None:
+        super().set_action(-action)
+
+
+@dataclass
+class ReversedMimicControllerConfig(PDJointPosMimicControllerConfig):
+    controller_cls = ReversedMimicController
 
 
 _robot = get_material("robot")
@@ -132,14 +162,18 @@ class OpenManipulatorP(BaseAgent):
     gripper_joint_names = ["finger_left_joint", "finger_right_joint"]
     ee_link_name = "tcp"
 
+    # The settings of configured_agent, at their defaults.
+    ik = SceneSettings.ik
+    arm_speed = SceneSettings.arm_speed
+    gripper = SceneSettings.gripper
     # Tool-centre workspace of pd_ee_pos in the base frame (m): the reference's 0.7 m square centred
     # on the circle (0 to 0.7 m in front of the base, +-0.35 m across; ManipulateSound's
-    # ACTION_RANGE_VEC), all of it within the arm's reach (tested). Height from 3 cm, where the
-    # fingertips meet our 4.5 cm cubes low and the arm's paths clear the table, to the reference's 15 cm.
-    ee_workspace = ((0.0, -0.35, 0.03), (0.70, 0.35, 0.15))
+    # ACTION_RANGE_VEC), all of it within the arm's reach (tested), from the floor (the reference's
+    # 5 cm by default) to the reference's 15 cm.
+    ee_workspace = ((0.0, -0.35, SceneSettings.ee_floor), (0.70, 0.35, EE_TOP))
 
     # Tool centre 0.2 m above the table, 0.22 m in front of the base, tool 60 degrees down, gripper
-    # closed; every pd_ee_pos IK solve starts here.
+    # closed: every episode starts here, and with ik="tool_down" every pd_ee_pos IK solve.
     keyframes = dict(
         rest=Keyframe(
             qpos=np.array([0.0, -0.7872, 0.6414, 0.0, 1.193, 0.0, 0.0, 0.0]),
@@ -161,15 +195,20 @@ class OpenManipulatorP(BaseAgent):
         arm = dict(joint_names=self.arm_joint_names, stiffness=self.arm_stiffness,
                    damping=self.arm_damping, force_limit=self.arm_force_limit)
         low, high = self.ee_workspace
+        q_start = tuple(self.keyframes["rest"].qpos[:6]) if self.ik == "tool_down" else (0.0,) * 6
         arm_pd_ee_pos = PDEEPosIKControllerConfig(
-            lower=None, upper=None, pos_lower=low, pos_upper=high, q_start=tuple(self.keyframes["rest"].qpos[:6]),
+            lower=None, upper=None, pos_lower=low, pos_upper=high, q_start=q_start,
+            orientation_gain=ORIENTATION_GAIN if self.ik == "tool_down" else 0.0,
             joint_velocity=tuple(self.joint_velocity[name] for name in self.arm_joint_names),
             ee_link=self.ee_link_name, urdf_path=self.urdf_path, **arm)
         arm_pd_ee_delta_pos = PDEEPosControllerConfig(
             pos_lower=-0.05, pos_upper=0.05, ee_link=self.ee_link_name, urdf_path=self.urdf_path, **arm)
         arm_pd_joint_delta_pos = PDJointPosControllerConfig(lower=-0.1, upper=0.1, use_delta=True, **arm)
-        gripper = PDJointPosMimicControllerConfig(
-            self.gripper_joint_names, lower=0.0, upper=0.048, stiffness=self.gripper_stiffness,
+        reference = self.gripper == "reference"
+        gripper_cfg = ReversedMimicControllerConfig if reference else PDJointPosMimicControllerConfig
+        gripper = gripper_cfg(
+            self.gripper_joint_names, lower=REFERENCE_FINGER_OPENING[1] if reference else 0.0,
+            upper=REFERENCE_FINGER_OPENING[0] if reference else 0.048, stiffness=self.gripper_stiffness,
             damping=self.gripper_damping, force_limit=self.gripper_force_limit,
             mimic={"finger_right_joint": {"joint": "finger_left_joint"}},
         )
@@ -192,12 +231,47 @@ class OpenManipulatorP(BaseAgent):
     def _after_init(self):
         self.tcp = self.robot.links_map[self.ee_link_name]
 
-    def ee_pos_action(self, p_world: torch.Tensor, gripper: float = -1.0) -> torch.Tensor:
+    @property
+    def gripper_closed_action(self) -> float:
+        """The gripper action that closes the fingers furthest (+1 on the reference's map, -1 on ours)."""
+        return 1.0 if self.gripper == "reference" else -1.0
+
+    def ee_pos_action(self, p_world: torch.Tensor, gripper: float | None = None) -> torch.Tensor:
         """The ``pd_ee_pos`` action [N, 4] in [-1, 1] that moves the tool centre to ``p_world`` [N, 3] (m).
 
-        Targets outside :attr:`ee_workspace` are clipped to it; ``gripper`` -1 closes, +1 opens.
+        Targets outside :attr:`ee_workspace` are clipped to it; ``gripper`` is the gripper's action
+        (default: :attr:`gripper_closed_action`).
         """
+        gripper = self.gripper_closed_action if gripper is None else gripper
         low, high = (torch.tensor(v, device=self.device) for v in self.ee_workspace)
         p_base = torch.as_tensor(p_world, device=self.device, dtype=torch.float32) - self.robot.pose.p
         a = ((p_base - low) / (high - low) * 2 - 1).clamp(-1, 1)
         return torch.cat([a, torch.full_like(a[..., :1], gripper)], dim=-1)
+
+
+@lru_cache(maxsize=None)
+def configured_agent(ik: str = SceneSettings.ik, ee_floor: float = SceneSettings.ee_floor,
+                     arm_speed: str = SceneSettings.arm_speed,
+                     gripper: str = SceneSettings.gripper) -> type[OpenManipulatorP]:
+    """The :class:`OpenManipulatorP` class of one choice of settings (one class a choice, so that
+    ManiSkill builds it as any agent class; ``robot_uids=configured_agent(...)``).
+
+    Args (the values :data:`iscm_torchrl.scene.ALLOWED` and ``RANGES`` allow; ValueError otherwise):
+        ik: ``reference``, the solve from all joints zero for the position alone
+            (ikpy's in the reference env); ``tool_down``, from the ``rest`` keyframe with the tool pulled
+            towards straight down in the position's null space.
+        ee_floor: m, the lowest tool-centre target above the table (the reference's 0.05).
+        arm_speed: ``real``, each actuator's no-load speed (3.4-3.5 rad/s); ``urdf``,
+            the vendor URDF's 6.5 rad/s for every arm joint.
+        gripper: ``reference``, -1 the most open and +1 5 cm narrower (the
+            reference's 20-55 degrees); ``closed_open``, -1 closed and +1 open.
+    """
+    SceneSettings(ik=ik, ee_floor=ee_floor, arm_speed=arm_speed, gripper=gripper)  # raises for a bad value
+    base = OpenManipulatorP
+    velocity = dict(base.joint_velocity)
+    if arm_speed == "urdf":
+        velocity.update({name: URDF_VELOCITY for name in base.arm_joint_names})
+    low, high = base.ee_workspace
+    attrs = dict(ik=ik, arm_speed=arm_speed, gripper=gripper, joint_velocity=velocity,
+                 ee_workspace=((low[0], low[1], float(ee_floor)), high))
+    return type(f"OpenManipulatorP_{ik}_{ee_floor:g}_{arm_speed}_{gripper}", (base,), attrs)

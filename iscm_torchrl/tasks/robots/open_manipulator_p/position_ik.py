@@ -34,7 +34,8 @@ ITERATIONS = 50
 
 
 def solve_position_ik(chain: pk.SerialChain, targets: torch.Tensor, q_start: torch.Tensor,
-                      lower: torch.Tensor, upper: torch.Tensor, iterations: int = ITERATIONS) -> torch.Tensor:
+                      lower: torch.Tensor, upper: torch.Tensor, iterations: int = ITERATIONS,
+                      orientation_gain: float = ORIENTATION_GAIN) -> torch.Tensor:
     """Joint angles [B, J] (rad) that put the chain's end at ``targets`` [B, 3] (m, chain root frame).
 
     Damped least squares on the position rows of the Jacobian, every target from ``q_start`` [J],
@@ -61,7 +62,7 @@ def solve_position_ik(chain: pk.SerialChain, targets: torch.Tensor, q_start: tor
         # Tool axis: the rotation a x d turns the axis a onto d; its gradient step, projected onto
         # the position task's null space.
         turn = torch.linalg.cross(pose[:, :3, 0], down)
-        gain = ORIENTATION_GAIN if i < iterations - REFINE else 0.0
+        gain = orientation_gain if i < iterations - REFINE else 0.0
         dq_o = (jo.transpose(1, 2) @ turn.unsqueeze(-1)).squeeze(-1) * gain
         dq = dq + ((eyej - jp_pinv @ jp) @ dq_o.unsqueeze(-1)).squeeze(-1)
         dq = dq * (MAX_STEP / dq.abs().amax(-1, keepdim=True).clamp_min(MAX_STEP))
@@ -78,10 +79,12 @@ class PositionIK:
         lower, upper: [J] joint limits (rad).
         box_low, box_high: the box's corners (m, base frame); targets outside it are clipped to it.
         spacing: m, the grid's largest spacing along each axis.
+        orientation_gain: the null-space pull of the tool axis towards straight down
+            (:func:`solve_position_ik`; 0: position alone).
     """
 
     def __init__(self, urdf: str, end_link: str, q_start, lower, upper, box_low, box_high, spacing: float = 0.02,
-                 table: torch.Tensor | None = None):
+                 table: torch.Tensor | None = None, orientation_gain: float = ORIENTATION_GAIN):
         self.chain = pk.build_serial_chain_from_urdf(urdf.encode(), end_link)
         self.box_low = torch.tensor(box_low, dtype=torch.float64)
         self.box_high = torch.tensor(box_high, dtype=torch.float64)
@@ -93,14 +96,16 @@ class PositionIK:
         self.chain = self.chain.to(dtype=torch.float64)
         t = lambda v: torch.as_tensor(v, dtype=torch.float64)  # noqa: E731
         self.q_start, self.lower, self.upper = t(q_start), t(lower), t(upper)
+        self.orientation_gain = orientation_gain
         if table is None:
-            table = solve_position_ik(self.chain, nodes, self.q_start, self.lower, self.upper).reshape(*self.shape, -1)
+            table = self.solve(nodes).reshape(*self.shape, -1)
         self.table = table  # [X, Y, Z, J], rad, float64 on the CPU
         self._device_tables: dict[torch.device, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
 
     def solve(self, targets: torch.Tensor) -> torch.Tensor:
         """The untabulated solve: joints [B, J] (float64, CPU) for ``targets`` [B, 3] (m)."""
-        return solve_position_ik(self.chain, targets.to(torch.float64).cpu(), self.q_start, self.lower, self.upper)
+        return solve_position_ik(self.chain, targets.to(torch.float64).cpu(), self.q_start, self.lower, self.upper,
+                                 orientation_gain=self.orientation_gain)
 
     def tool_position(self, q: torch.Tensor) -> torch.Tensor:
         """Forward kinematics: the end link's position [B, 3] (m, base frame) at joints ``q`` [B, J]."""
@@ -122,16 +127,17 @@ class PositionIK:
 
 @lru_cache(maxsize=4)
 def position_ik(urdf_path: str, end_link: str, q_start: tuple, lower: tuple, upper: tuple,
-                box_low: tuple, box_high: tuple) -> PositionIK:
+                box_low: tuple, box_high: tuple, orientation_gain: float = ORIENTATION_GAIN) -> PositionIK:
     """One :class:`PositionIK` a process for each robot and box. The table takes seconds to solve, so it
     is also kept on disk (``$XDG_CACHE_HOME/iscm_torchrl``, else ``~/.cache/iscm_torchrl``) under a hash
     of everything it depends on, this module's source included: a later process loads the same numbers."""
     urdf = Path(urdf_path).read_text()
-    key = hashlib.sha256(repr((urdf, end_link, q_start, lower, upper, box_low, box_high,
+    key = hashlib.sha256(repr((urdf, end_link, q_start, lower, upper, box_low, box_high, orientation_gain,
                                Path(__file__).read_text())).encode()).hexdigest()[:20]
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "iscm_torchrl" / f"position_ik_{key}.pt"
     table = torch.load(cache) if cache.exists() else None
-    ik = PositionIK(urdf, end_link, q_start, lower, upper, box_low, box_high, table=table)
+    ik = PositionIK(urdf, end_link, q_start, lower, upper, box_low, box_high, table=table,
+                    orientation_gain=orientation_gain)
     if table is None:
         try:  # atomically: parallel processes may write the same file
             cache.parent.mkdir(parents=True, exist_ok=True)
