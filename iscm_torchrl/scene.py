@@ -46,12 +46,14 @@ class SceneSettings:
     Raises ValueError, naming the setting and what it allows, for a value outside them.
     """
 
-    cube_size: float = 0.045
+    # The calibration's choice (docs/results_notes.md): the edge the reference's masses imply, the
+    # 3 cm floor and the URDF's speeds, the row of fewest departures that met the criteria C1-C3.
+    cube_size: float = 0.063
     cube_masses: str = "reference"
     cube_layout: str = "reference"
     ik: str = "reference"
-    ee_floor: float = 0.05
-    arm_speed: str = "real"
+    ee_floor: float = 0.03
+    arm_speed: str = "urdf"
     gripper: str = "reference"
 
     def __post_init__(self):

@@ -18,7 +18,10 @@ from .push_out import PushOutEnv
 # a cube, so that three fit in an episode's 50).
 _CLEARANCE = 0.035
 _PHASES = (("above", 6), ("low", 3), ("low", 5), ("above", 2))
-_BEHIND = 0.06  # m, from the cube centre to the tool before the push
+# m, from the cube's near face to the tool centre before the push: the leading finger's outer face is
+# 3.9 cm off the tool centre at the reference gripper's narrowest (1.6 cm closed), so it comes down
+# 1 cm clear of the cube.
+_BEHIND = 0.05
 _PUSH_Y = 0.30  # m, |y| the tool pushes to (clipped to the workspace)
 
 
@@ -29,7 +32,7 @@ def scripted_push_actions(env: PushOutEnv) -> list[torch.Tensor]:
     for cube in env.cubes:
         p = cube.pose.p  # [N, 3]
         side = torch.where(p[:, 1] >= 0, 1.0, -1.0)
-        start_y = p[:, 1] - side * _BEHIND
+        start_y = p[:, 1] - side * (env.cube_size / 2 + _BEHIND)
         for k, (height, steps) in enumerate(_PHASES):
             y = start_y if k < 2 else side * _PUSH_Y
             z = heights[height]

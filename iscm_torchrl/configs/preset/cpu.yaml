@@ -6,7 +6,7 @@ encoder: lite
 hidden: 1024
 pretrain_frames: 8000
 finetune_frames: 20000
-init_random_frames: 1000
+init_random_frames: 4000   # seed frames of uniform random actions (the reference's and URLB's)
 frames_per_batch: 2        # act 2 frames, then update once (the reference)
 update_every: 2
 batch_size: 128

@@ -6,3 +6,4 @@ defaults:
   - study
   - _self_
 name: round3
+init_random_frames: 1000             # round 3's seed frames (the cpu preset's before 2026-12-25; the reference's 4,000)
