@@ -13,10 +13,10 @@ metal (steel) rings longest, then ceramic (porcelain), then wood. The mode ratio
 free-free bar (1, 2.76, 5.40, 8.93), an inharmonic series typical of struck solids.
 
 ``AUDIBLE_SCALE`` (1/32) is a modelling choice, said plainly: the true lowest modes of a solid
-4.5 cm cube, c / 2L, lie at 44-60 kHz, above any microphone's band; what one hears of such a cube
-is a click in the low kHz. The scale keeps the physics that matters for the agent (frequency
-ordered by stiffness over density and inversely by size, decay by loss factor) and places a 4.5 cm
-cube's fundamental at 1.4-1.9 kHz.
+6.3 cm cube (the PushOut scene's default edge), c / 2L, lie at 31-43 kHz, above any microphone's
+band; what one hears of such a cube is a click in the low kHz. The scale keeps the physics that
+matters for the agent (frequency ordered by stiffness over density and inversely by size, decay by
+loss factor) and places a 6.3 cm cube's fundamental at 1.0-1.3 kHz (a 4.5 cm cube's at 1.4-1.9 kHz).
 
 Material ids are the row indices of :data:`MATERIALS` in its fixed order; ``material_id`` keys in
 the env and the audio index this table.

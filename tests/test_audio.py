@@ -9,6 +9,7 @@ from tensordict import TensorDict
 from torchrl.envs import CatFrames, Compose, ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
+from iscm_torchrl.scene import SceneSettings
 from iscm_torchrl.materials import get_material, material_id
 from iscm_torchrl.transforms import ImpactAudio, SoundEvent, Spectrogram, sound_transforms
 from iscm_torchrl.transforms.impact_audio import dbfs_to_amplitude
@@ -87,7 +88,7 @@ def test_metal_rings_longer_than_ceramic_longer_than_wood():
     # Against the loss factor: an amplitude falls by 40 dB in ln(100) / (pi f eta) seconds.
     for m in ("metal", "ceramic", "wood"):
         mat = get_material(m)
-        f1 = mat.mode_frequencies(0.045)[0]
+        f1 = mat.mode_frequencies(SceneSettings.cube_size)[0]
         expect = math.log(100) / (math.pi * f1 * mat.loss_factor)
         assert t[m] == pytest.approx(expect, rel=0.35, abs=0.006)
 
@@ -97,7 +98,7 @@ def test_spectral_peak_at_the_material_fundamental(material):
     y = ring(material, steps=4).numpy()
     f = np.fft.rfftfreq(len(y), 1 / SR)
     peak = f[np.abs(np.fft.rfft(y)).argmax()]
-    assert peak == pytest.approx(get_material(material).mode_frequencies(0.045)[0], rel=0.03)
+    assert peak == pytest.approx(get_material(material).mode_frequencies(SceneSettings.cube_size)[0], rel=0.03)
 
 
 def test_table_rings_too():

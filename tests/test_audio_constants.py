@@ -23,7 +23,7 @@ from iscm_torchrl.transforms import ImpactAudio, SoundEvent, Spectrogram
 SR, T, S = 16000, 800, 5  # 16 kHz, 20 Hz control: 800 samples a step, 5 substeps
 W = T // S  # 160 samples = 10 ms: one substep's window
 GAIN, SCRAPE_GAIN, FLOOR_DBFS, MIN_DISTANCE = 0.2, 2e-3, -60.0, 0.1  # README / docstring values
-CUBE, TABLE, ROBOT = 0.045, 0.5, 0.1  # resonant sizes (m): the cube, the table, the robot
+CUBE, TABLE, ROBOT = 0.045, 0.5, 0.1  # resonant sizes (m): the cube (a 4.5 cm one, set), the table, the robot
 PARTNER_BODY = {0: None, 1: ("table", TABLE), 2: ("robot", ROBOT), 3: None}  # 3: cube-cube, own modes
 
 
@@ -60,7 +60,7 @@ def synthesize(impacts, steps, noise_floor_dbfs=None, seed=0, scrape=0.0):
     for i, (j, r, material, partner, substep) in enumerate(impacts):
         imp[0, i, substep], part[0, i, substep] = j, partner
         mat[0, i], dist[0, i] = material_id(material), r
-    audio = ImpactAudio(SR, 20, noise_floor_dbfs=noise_floor_dbfs, seed=seed)
+    audio = ImpactAudio(SR, 20, noise_floor_dbfs=noise_floor_dbfs, seed=seed, cube_size=CUBE)
     scr = torch.full((1, c, S), float(scrape))
     out = [audio.synthesize(imp, part, scr, mat, dist)]
     out += [audio.synthesize(torch.zeros_like(imp), part, scr, mat, dist) for _ in range(steps - 1)]
@@ -180,7 +180,7 @@ def test_fundamental_falls_40_db_in_the_documented_time(material, eta, t40):
 
 def test_microphone_floor_is_white_noise_at_minus_60_dbfs_rms():
     """With no impact the audio is the -60 dBFS floor: RMS 1e-3 full scale (1%), zero mean, a flat spectrum."""
-    audio = ImpactAudio(SR, 20, seed=3)
+    audio = ImpactAudio(SR, 20, seed=3, cube_size=CUBE)
     zeros = torch.zeros(64, 1, S)
     y = audio.synthesize(zeros, zeros.long(), zeros, torch.zeros(64, 1, dtype=torch.long), torch.ones(64, 1))
     y = y.double().numpy()
@@ -193,7 +193,7 @@ def test_microphone_floor_is_white_noise_at_minus_60_dbfs_rms():
 def test_scrape_noise_rms_is_2e_3_scrape_over_r_in_1_to_4_khz():
     """Sliding adds band-limited noise of RMS 2e-3 * scrape / r (3%, over 256 envs), its power in 1-4 kHz."""
     n, scrape, r = 256, 4.0, 0.5
-    audio = ImpactAudio(SR, 20, noise_floor_dbfs=None, seed=2)
+    audio = ImpactAudio(SR, 20, noise_floor_dbfs=None, seed=2, cube_size=CUBE)
     zeros = torch.zeros(n, 1, S)
     y = audio.synthesize(zeros, zeros.long(), torch.full((n, 1, S), scrape), torch.zeros(n, 1, dtype=torch.long),
                          torch.full((n, 1), r)).double().numpy()

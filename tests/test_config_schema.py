@@ -85,3 +85,24 @@ def test_a_sweep_is_checked_value_by_value():
     check_composes(["seed=0,1", "agent=ddpg,icm"], "config")
     with pytest.raises(ConfigError, match="seed: Value 'x'"):
         check_composes(["agent=ddpg,icm", "seed=0,1,x"], "config")
+
+
+def test_the_scene_node_is_the_scene_dataclass_and_reaches_the_env_kwargs():
+    """Every command's ``scene`` node holds :class:`SceneSettings`' defaults; an override reaches
+    ``make_env``'s keyword arguments; a run config without a node (before 2026-12-25) is round 3's env."""
+    from iscm_torchrl.scene import SceneSettings
+    from iscm_torchrl.trainer.build import env_kwargs, scene_kwargs
+
+    with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        for name in ("config", "study", "demo", "listen"):
+            cfg = compose(name)
+            assert scene_kwargs(cfg) == SceneSettings().kwargs(), name
+        cfg = compose("config", overrides=["scene.cube_size=0.07", "scene.ik=tool_down"])
+        legacy = compose("config", overrides=["scene=round3"])
+    kwargs = env_kwargs(cfg, cfg.task)
+    assert kwargs["cube_size"] == 0.07 and kwargs["ik"] == "tool_down" and kwargs["control_mode"] == "pd_ee_pos"
+    round3 = dict(cube_size=0.045, cube_masses="real", cube_layout="jittered", ik="tool_down", ee_floor=0.03,
+                  arm_speed="real", gripper="closed_open")
+    assert scene_kwargs(legacy) == round3
+    old = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "scene"])  # a config written before the node
+    assert scene_kwargs(old) == round3

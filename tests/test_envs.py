@@ -66,7 +66,9 @@ def test_pixels_are_the_camera_frame_channels_first(env):
     assert torch.equal(td["pixels"], rgb.permute(0, 3, 1, 2))
 
 
-def test_set_seed_reproduces_the_episode(env):
+def test_set_seed_reproduces_the_episode():
+    env = make_env("push_out_wood", seed=0, sound=False, frame_stack=1)  # one cube: its start is drawn
+
     def run():
         env.set_seed(42)
         return env.rollout(5, policy=lambda td: td.set("action", torch.full((1, 4), 0.3)))
@@ -74,6 +76,7 @@ def test_set_seed_reproduces_the_episode(env):
     assert torch.equal(a["next", "pixels"], b["next", "pixels"])
     env.set_seed(43)
     assert not torch.equal(env.reset()["pixels"], a["pixels"][:, 0])
+    env.close()
 
 
 def test_truncated_at_50_steps_and_rollout_resets(env):

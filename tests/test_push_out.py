@@ -16,43 +16,74 @@ def _cube_xy(env):
     return torch.stack([c.pose.p[0, :2] for c in env.cubes])
 
 
-def test_base_env_exposes_cubes_and_materials(three_state):
+def _yaws(env) -> torch.Tensor:
+    q = torch.stack([c.pose.q[0] for c in env.cubes])  # [C, 4], wxyz, turned about z alone
+    return 2 * torch.atan2(q[:, 3], q[:, 0])
+
+
+def test_base_env_exposes_cubes_and_the_reference_masses(three_state):
     assert three_state.cube_materials == ["wood", "metal", "ceramic"]
     assert len(three_state.cubes) == 3
     masses = [c._bodies[0].mass for c in three_state.cubes]
-    for m, name in zip(masses, three_state.cube_materials):
-        assert m == pytest.approx(get_material(name).density * CUBE_SIZE**3, rel=1e-4)
+    assert masses == pytest.approx([0.1, 2.0, 1.0], rel=1e-4)  # the reference env's, whatever the edge
 
 
-def test_three_cube_reset_near_reference_positions(three_state):
-    for seed in range(5):
+def test_real_masses_are_density_times_volume():
+    env = make("PushOutThree-v1", cube_masses="real", cube_size=0.05)
+    for cube, name in zip(env.cubes, env.cube_materials):
+        assert cube._bodies[0].mass == pytest.approx(get_material(name).density * 0.05**3, rel=1e-4)
+    env.close()
+
+
+def test_three_cubes_start_at_the_reference_spots_with_no_yaw(three_state):
+    """ManipulateSound's manipulation.py: base frame wood (0.45, -0.10), ceramic (0.45, 0.10), metal
+    (0.25, 0), the base 0.35 m behind the circle's centre; no jitter, no yaw."""
+    expect = torch.tensor([[0.10, -0.10], [-0.10, 0.0], [0.10, 0.10]])  # wood, metal, ceramic
+    for seed in range(3):
         three_state.reset(seed=seed)
-        ref = torch.tensor(three_state.three_cube_xy)
-        assert (_cube_xy(three_state) - ref).abs().max() <= three_state.jitter + 1e-6
+        assert torch.allclose(_cube_xy(three_state), expect, atol=1e-6)
+        assert torch.allclose(_yaws(three_state), torch.zeros(3), atol=1e-6)
         z = torch.stack([c.pose.p[0, 2] for c in three_state.cubes])
         assert torch.allclose(z, torch.full((3,), CUBE_SIZE / 2))
 
 
-def test_single_cube_reset_within_a_tenth_of_the_centre():
-    env = make("PushOutWood-v1")
-    radii = []
-    for seed in range(20):
+def test_jittered_layout_is_ours_before():
+    env = make("PushOutThree-v1", cube_layout="jittered")
+    yaws = []
+    for seed in range(5):
         env.reset(seed=seed)
-        radii.append(torch.linalg.norm(_cube_xy(env)[0]).item())
-    assert max(radii) <= 0.1 + 1e-6
-    assert np.std(radii) > 0.01, "the cube position is not randomised"
+        ref = torch.tensor(env.jittered_three_xy)
+        assert (_cube_xy(env) - ref).abs().max() <= env.jitter + 1e-6
+        yaws.append(_yaws(env))
+    assert torch.stack(yaws).std() > 0.1, "no yaw"
     env.close()
 
 
-def test_seeded_reset_reproduces_the_observation(three_rgb):
-    obs_a, _ = three_rgb.reset(seed=7)
+@pytest.mark.parametrize("layout, low, high", [("reference", 0.045, 0.055), ("jittered", 0.062, 0.072)])
+def test_single_cube_radius_is_uniform_on_the_reference_layout(layout, low, high):
+    """The reference draws the radius uniformly in [0, 0.1] m (mean 0.05); ours drew the point
+    uniformly over the disc (mean radius 0.067). 200 resets: the mean's standard error is 2 mm."""
+    env = make("PushOutWood-v1", cube_layout=layout)
+    radii = []
+    for seed in range(200):
+        env.reset(seed=seed)
+        radii.append(torch.linalg.norm(_cube_xy(env)[0]).item())
+    assert max(radii) <= 0.1 + 1e-6
+    assert low < np.mean(radii) < high
+    env.close()
+
+
+def test_seeded_reset_reproduces_the_observation():
+    env = make("PushOutWood-v1", obs_mode="rgb")
+    obs_a, _ = env.reset(seed=7)
     pix_a = obs_a["sensor_data"]["base_camera"]["rgb"].clone()
-    xy_a = _cube_xy(three_rgb)
-    three_rgb.reset(seed=8)
-    assert not torch.equal(_cube_xy(three_rgb), xy_a)
-    obs_b, _ = three_rgb.reset(seed=7)
+    xy_a = _cube_xy(env)
+    env.reset(seed=8)
+    assert not torch.equal(_cube_xy(env), xy_a)
+    obs_b, _ = env.reset(seed=7)
     assert torch.equal(obs_b["sensor_data"]["base_camera"]["rgb"], pix_a)
-    assert torch.equal(_cube_xy(three_rgb), xy_a)
+    assert torch.equal(_cube_xy(env), xy_a)
+    env.close()
 
 
 def _rollout(env, seed, steps=20):
@@ -72,13 +103,17 @@ def test_same_seed_same_episode_and_impulses(three_state):
     assert sum(i.sum() for _, i, _ in a) > 0.1, "the scripted push never hit a cube"
 
 
-def test_unseeded_resets_follow_the_seed(three_state):
-    three_state.reset(seed=11)
-    three_state.reset()
-    first = _cube_xy(three_state)
-    three_state.reset(seed=11)
-    three_state.reset()
-    assert torch.equal(_cube_xy(three_state), first)
+def test_unseeded_resets_follow_the_seed():
+    env = make("PushOutWood-v1")
+    env.reset(seed=11)
+    seeded = _cube_xy(env)
+    env.reset()
+    first = _cube_xy(env)
+    assert not torch.equal(first, seeded)
+    env.reset(seed=11)
+    env.reset()
+    assert torch.equal(_cube_xy(env), first)
+    env.close()
 
 
 def test_state_dict_round_trip(three_state):
@@ -240,5 +275,27 @@ def test_state_round_trip_through_the_torchrl_wrapper():
     base.set_state_dict(state)
     again = env.step(td.clone().set("action", action))["next"]
     assert (first["pixels"].int() - again["pixels"].int()).abs().max() <= 1
-    assert torch.allclose(first["impact_impulse"], again["impact_impulse"], atol=1e-5)
+    # A restored state does not restore PhysX's contact warm-start cache, so an impact's impulse
+    # may differ in its fourth or fifth digit (5.31915 N s against 5.31942, measured).
+    assert torch.allclose(first["impact_impulse"], again["impact_impulse"], rtol=1e-3, atol=1e-5)
+    env.close()
+
+
+def test_cube_size_floor_and_arm_speed_settings_change_the_scene():
+    """``cube_size`` sets the cubes' edge (their resting height), ``ee_floor`` the box's lowest target,
+    ``arm_speed`` every arm joint's limit: the URDF's 6.5 rad/s by default, the actuators' with ``real``."""
+    from iscm_torchrl.tasks.robots.open_manipulator_p.open_manipulator_p import URDF_VELOCITY
+
+    default = make("PushOutCeramic-v1")
+    assert all(default.agent.joint_velocity[n] == URDF_VELOCITY for n in default.agent.arm_joint_names)
+    default.close()
+    env = make("PushOutCeramic-v1", cube_size=0.05, ee_floor=0.04, arm_speed="real")
+    env.reset(seed=0)
+    assert env.cubes[0].pose.p[0, 2].item() == pytest.approx(0.025, abs=1e-4)
+    (half,) = [s.half_size for s in env.cubes[0]._bodies[0].get_collision_shapes()]
+    assert half.tolist() == pytest.approx([0.025] * 3)
+    assert env.agent.ee_workspace[0][2] == 0.04
+    assert env.agent.joint_velocity["joint1"] == pytest.approx(33.1 * 2 * np.pi / 60)
+    low = env.agent.controller.controllers["arm"].config.pos_lower
+    assert low[2] == 0.04
     env.close()

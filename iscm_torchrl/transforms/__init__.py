@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from torchrl.envs.transforms import Transform
 
+from iscm_torchrl.scene import SceneSettings
+
 from .impact_audio import IMPULSE_KEYS, ImpactAudio
 from .sound_event import SoundEvent
 from .spectrogram import Spectrogram
@@ -17,7 +19,7 @@ __all__ = ["IMPULSE_KEYS", "ImpactAudio", "Spectrogram", "SoundEvent", "sound_tr
 
 
 def sound_transforms(*, sample_rate: int = 16000, control_freq: int = 20, noise_floor_dbfs: float = -60.0,
-                     seed: int = 0, cube_size: float = 0.045) -> list[Transform]:
+                     seed: int = 0, cube_size: float = SceneSettings.cube_size) -> list[Transform]:
     """ImpactAudio, Spectrogram and SoundEvent with one consistent noise floor, in order; ``cube_size``
     (m) sets the cubes' mode frequencies."""
     return [

@@ -36,6 +36,7 @@ from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
 from iscm_torchrl.materials import MATERIALS, get_material
+from iscm_torchrl.scene import SceneSettings
 
 from ._backend import backend, namespace, view
 
@@ -72,7 +73,7 @@ class ImpactAudio(Transform):
     Args:
         sample_rate: audio samples per second (Hz).
         control_freq: env steps per second (Hz); ``samples_per_step = sample_rate / control_freq``.
-        cube_size: edge length (m) that sets the cubes' mode frequencies.
+        cube_size: edge length (m) that sets the cubes' mode frequencies (default: the PushOut scene's).
         table_material, table_size: the table's material row and resonant size (m).
         robot_material, robot_size: the robot's material row and resonant size (m).
         gain: amplitude per N*s at 1 m (full-scale units).
@@ -91,7 +92,7 @@ class ImpactAudio(Transform):
         sample_rate: int = 16000,
         control_freq: int = 20,
         *,
-        cube_size: float = 0.045,
+        cube_size: float = SceneSettings.cube_size,
         table_material: str = "table",
         table_size: float = 0.5,
         robot_material: str = "robot",
