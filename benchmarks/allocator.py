@@ -18,10 +18,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-from _report import print_table
 from omegaconf import OmegaConf
 
 from iscm_torchrl.trainer.config_check import CONFIG_DIR
+
+from _report import print_table
 
 WORKER = r"""
 import json, resource, sys, time

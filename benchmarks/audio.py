@@ -155,7 +155,8 @@ def main() -> None:
                         "cpu x1", statistics.median(costs[scripted])))
     for scripted in (False, True):
         steps = list(recorded[scripted]["next"][0].select(*IMPULSE_KEYS).unsqueeze(1).unbind(0))
-        rows.append(row(f"replayed, {names[scripted]}", "cpu x1", statistics.median(_replayed(steps) for _ in range(args.repeats))))
+        rows.append(row(f"replayed, {names[scripted]}", "cpu x1",
+                        statistics.median(_replayed(steps) for _ in range(args.repeats))))
     steps = list(recorded[True]["next"][0].select(*IMPULSE_KEYS).unsqueeze(1).unbind(0))
     impacts = [td for td in steps if td["impact_impulse"].any()]
     impacts = (impacts * (args.steps // max(len(impacts), 1) + 1))[: args.steps]
@@ -181,7 +182,8 @@ def main() -> None:
         rows.append((f"sound transforms, {n} envs batched", f"{device} x{n}", _per_call(call, 20) / n, None))
 
     print_table("", ["what", "where", "time per env step", "env-steps/s", "share of the env step"],
-                [[name, where, f"{sec * 1e6:,.1f} us", f"{1 / sec:,.0f}", "" if share is None else f"{100 * share:.1f}%"]
+                [[name, where, f"{sec * 1e6:,.1f} us", f"{1 / sec:,.0f}",
+                  "" if share is None else f"{100 * share:.1f}%"]
                  for name, where, sec, share in rows], numeric_from=2)
 
 

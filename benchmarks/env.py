@@ -2,7 +2,8 @@
 
 Usage: ``python benchmarks/env.py [--steps 300] [--repeats 3] [--gpu-envs 256]``
 
-All rows are measured in the same run, one env on the CPU (physx_cpu), uniform random actions in [-1, 1] drawn before timing;
+All rows are measured in the same run, one env on the CPU (physx_cpu), uniform random actions in [-1, 1] drawn
+before timing;
 each row is the median over ``--repeats`` timed runs of ``--steps`` steps after 20 warm-up steps
 (resets included where an episode ends). With CUDA, a physx_cuda row with ``--gpu-envs`` envs is
 added. Prints a markdown table.

@@ -4,7 +4,8 @@ Usage: ``python benchmarks/policy_targets.py RUN [RUN ...] [--seed 0]`` where ea
 directory with ``config.yaml`` and ``checkpoints/pretrain_final.pt``. One deterministic episode of the
 run's pre-training task (reset with ``--seed``, no acting noise); each action's arm part is the
 ``pd_ee_pos`` target in the robot's base frame (m), mapped onto ``OpenManipulatorP.ee_workspace`` as
-the controller maps it (ManiSkill's ``clip_and_scale_action``). Prints one markdown row a run: the targets' mean and standard
+the controller maps it (ManiSkill's ``clip_and_scale_action``). Prints one markdown row a run: the targets' mean and
+standard
 deviation per axis (x forward, y lateral, z height), the fraction of action components (gripper
 included, as the trainer's ``action_saturation``) within 0.05 of a bound, and the episode's impacts
 ((step, cube) pairs with an impact, as the study counts them).
@@ -16,7 +17,6 @@ import argparse
 from pathlib import Path
 
 import torch
-from _report import print_table
 from mani_skill.utils.gym_utils import clip_and_scale_action
 from omegaconf import OmegaConf
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
@@ -25,6 +25,8 @@ from iscm_torchrl.envs import make_env
 from iscm_torchrl.objectives.update import SATURATION
 from iscm_torchrl.tasks.robots.open_manipulator_p import OpenManipulatorP
 from iscm_torchrl.trainer.build import load_acting_policy
+
+from _report import print_table
 
 
 def targets(run: Path, seed: int) -> tuple[torch.Tensor, torch.Tensor, int]:

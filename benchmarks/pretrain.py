@@ -17,12 +17,13 @@ import tempfile
 import time
 
 import torch
-from _report import print_table
 from hydra import compose, initialize_config_module
 
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.trainer.allocator import keep_freed_memory
 from iscm_torchrl.trainer.runner import run
+
+from _report import print_table
 
 
 def _env_step(sound: bool, steps: int = 300) -> float:
@@ -63,7 +64,8 @@ def main() -> None:
     print(f"\nframes/s: {summary['frames'] / total:.1f} overall; "
           f"{learn / (sec['update'] + sec['collect'] * learn / summary['frames']):.1f} once updates run")
     print(f"env step (TorchRL, 3 frames stacked): {1e3 * with_sound:.2f} ms with sound, {1e3 * without:.2f} ms "
-          f"without (sound: {1e3 * (with_sound - without):.2f} ms); update: {sec['update'] / summary['updates'] * 1e3:.0f} ms")
+          f"without (sound: {1e3 * (with_sound - without):.2f} ms); "
+          f"update: {sec['update'] / summary['updates'] * 1e3:.0f} ms")
     print(json.dumps(summary))
 
 

@@ -14,12 +14,13 @@ import argparse
 import time
 
 import torch
-from _report import print_table
 from omegaconf import OmegaConf
 
 from iscm_torchrl.networks import make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ISCMLoss
 from iscm_torchrl.trainer.config_check import CONFIG_DIR
+
+from _report import print_table
 
 WARMUP = 6
 

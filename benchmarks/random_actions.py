@@ -24,10 +24,11 @@ import argparse
 import gymnasium as gym
 import numpy as np
 import torch
-from _report import print_table
 from scipy import stats
 
 import iscm_torchrl.tasks  # noqa: F401
+
+from _report import print_table
 
 
 def run_episodes(task: str, episodes: int, seed: int, hold: int = 1) -> dict[str, np.ndarray]:

@@ -4,7 +4,9 @@ Usage: ``python benchmarks/task_calibration.py [--episodes 200] [--rows all] [--
 
 Each row is one choice of the settings the reference leaves open or that we chose ourselves (the
 cube's edge, the IK's start and tilt term, the box's floor, the arm's speed), every other setting at
-the task's default (the reference's facts). Per row and task (``PushOutCeramic-v1``,
+:data:`BASELINE`, the reference's facts (its 5 cm floor, its IK, layout, gripper map and masses) and
+the actuators' speeds: the calibration's starting point, not the default it chose. Per row and task
+(``PushOutCeramic-v1``,
 ``PushOutThree-v1``), ``episodes`` episodes, episode ``k`` reset with seed ``k`` and driven by actions
 drawn uniformly in [-1, 1] from a generator seeded with ``k``, a new one every step (the agents' seed
 frames); state observations (nothing rendered), physx_cpu. Columns:
@@ -27,8 +29,12 @@ import argparse
 import json
 import multiprocessing as mp
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import torch
 
 BASELINE = dict(cube_size=0.045, ik="reference", ee_floor=0.05, arm_speed="real")
 
@@ -68,7 +74,7 @@ _FINGER_Y = (0.006, 0.016)
 _FINGER_Z = (-0.01, 0.01)
 
 
-def lowest_finger_z(tcp: "torch.Tensor", opening: float) -> float:
+def lowest_finger_z(tcp: torch.Tensor, opening: float) -> float:
     """The lowest point (m above the table) of both finger boxes for the tool-centre pose ``tcp``
     [4, 4] (base frame = world heights) at finger opening ``opening`` (m)."""
     import torch

@@ -43,7 +43,6 @@ import copy
 import time
 
 import torch
-from _report import print_table
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torch.profiler import ProfilerActivity, profile
@@ -56,6 +55,8 @@ from iscm_torchrl.objectives.reference_update import ReferenceUpdate
 from iscm_torchrl.trainer.allocator import keep_freed_memory
 from iscm_torchrl.trainer.build import resolve_precision
 from iscm_torchrl.trainer.config_check import CONFIG_DIR
+
+from _report import print_table
 
 A = 4
 WARMUP = 6  # updates before timing: RAdam's rectified steps begin at the 6th

@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 
 import torch
-from _report import print_table
 from omegaconf import OmegaConf
 from update import WARMUP, A, _rate, make_batch, matmul_rate, update_flops
 
@@ -32,6 +31,8 @@ from iscm_torchrl.objectives import CuriosityDDPG, ISCMLoss
 from iscm_torchrl.trainer.allocator import keep_freed_memory
 from iscm_torchrl.trainer.build import resolve_precision
 from iscm_torchrl.trainer.config_check import CONFIG_DIR
+
+from _report import print_table
 
 
 def _together(barrier: str | None, parties: int, tag: str) -> None:

@@ -1,4 +1,5 @@
-"""``python -m iscm_torchrl.probe run=runs/study/study/iscm/seed0``: what a pre-trained curiosity model rewards (:mod:`iscm_torchrl.study.probe`)."""
+"""``python -m iscm_torchrl.probe run=runs/study/study/iscm/seed0``: what a pre-trained curiosity model rewards
+(:mod:`iscm_torchrl.study.probe`)."""
 
 from iscm_torchrl.study.probe import run_probe
 from iscm_torchrl.trainer.config_check import hydra_command

@@ -1,4 +1,5 @@
-"""``python -m iscm_torchrl.report preset=study``: the study's results page and figures (:mod:`iscm_torchrl.study.report`)."""
+"""``python -m iscm_torchrl.report preset=study``: the study's results page and figures
+(:mod:`iscm_torchrl.study.report`)."""
 
 from iscm_torchrl.study.report import run_report
 from iscm_torchrl.trainer.config_check import hydra_command

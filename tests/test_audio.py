@@ -9,8 +9,8 @@ from tensordict import TensorDict
 from torchrl.envs import CatFrames, Compose, ParallelEnv, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
-from iscm_torchrl.scene import SceneSettings
 from iscm_torchrl.materials import get_material, material_id
+from iscm_torchrl.scene import SceneSettings
 from iscm_torchrl.transforms import ImpactAudio, SoundEvent, Spectrogram, sound_transforms
 from iscm_torchrl.transforms.impact_audio import dbfs_to_amplitude
 
@@ -169,7 +169,8 @@ def test_spectrogram_grid_is_the_stft_itself():
     assert set(out[0, 0].argmax(0).tolist()) <= {7, 8}
 
 
-@pytest.mark.parametrize("n_fft, samples", [(62, T), (63, 775)])  # the default; an odd window whose last frame ends at the right pad's end
+# the default; an odd window whose last frame ends at the right pad's end
+@pytest.mark.parametrize("n_fft, samples", [(62, T), (63, 775)])
 def test_spectrogram_equals_torch_stft(n_fft, samples):
     spec = Spectrogram(n_fft=n_fft)
     x = torch.randn(3, samples, generator=torch.Generator().manual_seed(0)) * 0.05

@@ -91,7 +91,8 @@ def fit_damped_modes(y, modes):
 @pytest.mark.parametrize("partner", [0, 1, 2, 3])
 @pytest.mark.parametrize("substep", [0, 3])
 def test_waveform_is_0p2_J_over_r_times_mode_gain_damped_sines_from_the_window_start(material, partner, substep):
-    """An impact of J at r rings sum_k 0.2 J / r g_k e^(-pi f_k eta tau) sin(2 pi f_k tau) from its 10 ms window's start.
+    """An impact of J at r rings sum_k 0.2 J / r g_k e^(-pi f_k eta tau) sin(2 pi f_k tau) from its 10 ms window's
+    start.
 
     Sample by sample against the documented model written out in numpy, over the impact's step and
     two steps of ring-out; the partner adds the table's (hard wood, 0.5 m) or the robot's
@@ -116,7 +117,8 @@ def test_two_cubes_add_and_the_microphone_distance_clamps_at_0p1_m():
 
 @pytest.mark.parametrize("material", ["wood", "metal", "ceramic"])
 def test_fitted_modes_have_frequency_c_over_2L_over_32_decay_pi_f_eta_and_amplitude_0p2_J_over_r_g(material):
-    """A fit of one struck cube's damped sines: each mode's decay rate is pi f eta (1%), its amplitude 0.2 J / r g_k (1%), sine phase.
+    """A fit of one struck cube's damped sines: each mode's decay rate is pi f eta (1%), its amplitude 0.2 J / r g_k
+    (1%), sine phase.
 
     The fit knows only the number of audible modes (2: the third and fourth of every cube lie above
     0.45 * 16 kHz) and reads frequency, decay and complex amplitude off the waveform.
@@ -136,7 +138,8 @@ def test_fitted_modes_have_frequency_c_over_2L_over_32_decay_pi_f_eta_and_amplit
 
 @pytest.mark.parametrize("partner, name, size", [(1, "table", TABLE), (2, "robot", ROBOT)])
 def test_partner_modes_decay_at_pi_f_eta_of_hard_wood_and_aluminium(partner, name, size):
-    """The partner's own ring (on_partner - alone, by linearity) decays at pi f eta of the table (eta 0.1) or robot (0.014)."""
+    """The partner's own ring (on_partner - alone, by linearity) decays at pi f eta of the table (eta 0.1) or robot
+    (0.014)."""
     on = synthesize([(0.5, 0.8, "wood", partner, 0)], steps=1)
     alone = synthesize([(0.5, 0.8, "wood", 0, 0)], steps=1)
     modes = documented_modes(name, size)
@@ -257,7 +260,8 @@ def test_spectrogram_dc_bin_has_4_db_more_margin():
 
 
 def test_spectrogram_frames_are_hann_windows_centred_every_25_samples():
-    """A click at sample 400 is seen by frames 15, 16, 17 (centred on 375, 400, 425) with power a^2 w[n]^2, w the periodic Hann.
+    """A click at sample 400 is seen by frames 15, 16, 17 (centred on 375, 400, 425) with power a^2 w[n]^2, w the
+    periodic Hann.
 
     Frame t covers samples 25 t - 31 .. 25 t + 30, so the click sits at window index 56, 31 (w = 1)
     and 6 (w = 0.0896, 21 dB down): every complex bin reads the same; all other frames read -1.

@@ -154,7 +154,8 @@ def test_stock_task_sound_snippet(tmp_path):
 import json
 from iscm_torchrl.materials import material_id
 td = env.rollout(5)["next"]
-shapes = {k: list(td[k].shape) for k in ("pixels", "impact_impulse", "material_id", "audio", "spectrogram", "sound_event")}
+shapes = {k: list(td[k].shape)
+          for k in ("pixels", "impact_impulse", "material_id", "audio", "spectrogram", "sound_event")}
 print("RESULT " + json.dumps(dict(shapes=shapes, wood=bool((td["material_id"] == material_id("wood")).all()))))
 """
     result = run_python(snippet + checks, tmp_path)
@@ -163,3 +164,15 @@ print("RESULT " + json.dumps(dict(shapes=shapes, wood=bool((td["material_id"] ==
     assert result["shapes"] == {"pixels": [1, t, 3, 84, 84], "impact_impulse": [1, t, 1, 5], "material_id": [1, t, 1],
                                 "audio": [1, t, 800], "spectrogram": [1, t, 1, 32, 32], "sound_event": [1, t, 1]}
     assert result["wood"]
+
+
+def test_the_readme_lint_command_is_ci_s_and_the_code_passes_it():
+    """The README's contributing command is the one ``.ci/run`` runs, and the tree is clean under it."""
+    commands = [" ".join(line.partition("#")[0].split())
+                for block in re.findall(r"^```bash\n(.*?)^```", README, re.S | re.M) for line in block.splitlines()]
+    lint = [c for c in commands if c.startswith(".venv/bin/ruff")]
+    assert lint == [".venv/bin/ruff check ."], lint
+    assert lint[0] in (REPO / ".ci" / "run").read_text()
+    ruff = Path(PY).with_name("ruff")
+    r = subprocess.run([str(ruff), *shlex.split(lint[0])[1:]], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout[-3000:]

@@ -10,8 +10,17 @@ import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from iscm_torchrl.networks import (Actor, Encoder, ExplorationNoise, RandomShift, SmoothingNoise, TwinCritic,
-                                   exploration_noise, make_agent_modules, orthogonal_init)
+from iscm_torchrl.networks import (
+    Actor,
+    Encoder,
+    ExplorationNoise,
+    RandomShift,
+    SmoothingNoise,
+    TwinCritic,
+    exploration_noise,
+    make_agent_modules,
+    orthogonal_init,
+)
 
 
 def test_acting_noise_is_action_plus_0p2_times_the_generators_normal_draw_clamped_to_pm1():

@@ -13,7 +13,7 @@ from tensordict import TensorDict
 from iscm_torchrl.networks import make_agent_modules
 from iscm_torchrl.objectives import CuriosityDDPG, ICMLoss, ISCMLoss, RandomAudioEncoder
 
-from .test_objectives import A, B, F_SMALL, agent, feature_batch, pixel_batch
+from .test_objectives import F_SMALL, A, B, agent, feature_batch, pixel_batch
 
 
 # -- ICM / ISCM construction ------------------------------------------------------------------------
@@ -217,13 +217,15 @@ def test_constructor_refuses_a_curiosity_loss_in_finetuning_and_names_the_allowe
     modules = make_agent_modules(A, "lite", hidden=8)
     with pytest.raises(ValueError, match="fine-tuning uses the extrinsic reward and no curiosity loss"):
         CuriosityDDPG(modules, ICMLoss(modules.feature_dim, A, hidden=8), stage="finetune")
-    with pytest.raises(ValueError, match="encoder_loss 'both' is not possible at stage finetune; allowed: critic, none"):
+    with pytest.raises(ValueError,
+                       match="encoder_loss 'both' is not possible at stage finetune; allowed: critic, none"):
         CuriosityDDPG(modules, None, stage="finetune", encoder_loss="both")
     with pytest.raises(ValueError, match="allowed: curiosity, critic, none"):
         CuriosityDDPG(modules, ICMLoss(modules.feature_dim, A, hidden=8), encoder_loss="both")
     up = CuriosityDDPG(modules, None, stage="finetune")
     assert (up.stage, up.encoder_loss, up.precision) == ("finetune", "none", "fp32")
-    assert CuriosityDDPG(make_agent_modules(A, "lite", hidden=8), ICMLoss(1568, A, hidden=8)).encoder_loss == "curiosity"
+    assert CuriosityDDPG(make_agent_modules(A, "lite", hidden=8),
+                         ICMLoss(1568, A, hidden=8)).encoder_loss == "curiosity"
 
 
 def test_a_pretraining_update_reports_its_losses_reward_and_diagnostics_under_their_logged_names():

@@ -249,7 +249,8 @@ def test_bad_values_are_named_in_the_error_exactly():
             args = list(inputs(impulse=0.1, scrape=1.0))
             args[which] = args[which].clone()
             args[which].view(-1)[0] = bad
-            with pytest.raises(ValueError, match=rf"^ImpactAudio: {name} holds {what} values; it must be finite and >= 0$"):
+            with pytest.raises(ValueError,
+                               match=rf"^ImpactAudio: {name} holds {what} values; it must be finite and >= 0$"):
                 quiet().synthesize(*args)
 
 

@@ -43,7 +43,8 @@ def agent(stage="pretrain", curiosity="iscm", seed=0, **kw):
     if curiosity == "icm":
         cur = ICMLoss(modules.feature_dim, A, hidden=32)
     elif curiosity in ("iscm", "iscm_reg"):
-        cur = ISCMLoss(modules.feature_dim, A, hidden=32, mode="regressor" if curiosity == "iscm_reg" else "discriminator")
+        cur = ISCMLoss(modules.feature_dim, A, hidden=32,
+                       mode="regressor" if curiosity == "iscm_reg" else "discriminator")
     else:
         cur = None
     return CuriosityDDPG(modules, cur, stage=stage, seed=seed, **kw)
@@ -423,7 +424,8 @@ def test_td_target_discounts_by_gamma_to_the_n():
     up = agent(stage="finetune", curiosity=None, gamma=0.9, smoothing_std=0.0)
     td = up.encode(pixel_batch())
     with torch.no_grad():
-        one = up.ddpg.value_estimator.value_estimate(td.clone(False).set("steps_to_next_obs", torch.ones(B, 1, dtype=torch.long)))
+        one = up.ddpg.value_estimator.value_estimate(
+            td.clone(False).set("steps_to_next_obs", torch.ones(B, 1, dtype=torch.long)))
         two = up.ddpg.value_estimator.value_estimate(td)
     reward = td["next", "reward"]
     assert torch.allclose(two - reward, 0.9 * (one - reward), atol=1e-6)

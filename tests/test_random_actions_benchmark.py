@@ -19,8 +19,9 @@ def test_random_actions_benchmark_prints_impacts_and_speeds_within_the_limits():
     impacts = float(cells[3].split()[0])
     top_tool, top_joint = float(cells[-2]), float(cells[-1])
     assert impacts >= 0 and re.fullmatch(r"-?\d+\.\d\d \[.*\]", cells[4])
-    # The actuators' no-load speeds (3.4-3.5 rad/s) bound the joints; the tool stays under 3 m/s.
-    assert 0.5 < top_tool < 3.0 and 1.0 < top_joint < 3.5 * 1.15
+    # The default scene's URDF speeds (6.5 rad/s) bound the joints (PhysX lets a contact push one up
+    # to 15% past); the tool stays under 0.87 m times that (tests/test_robot.py).
+    assert 0.5 < top_tool < 0.87 * 6.5 and 1.0 < top_joint < 6.5 * 1.15
 
 
 def test_pretrain_exploration_rows_are_the_notes_rows():
@@ -52,3 +53,29 @@ def test_actor_saturation_benchmark_rows_read_back():
         assert row[4:6] == ["-", "-"] and float(row[6]) >= 0 and row[7] == "> 3"
     assert float(rows[1][6]) > float(rows[0][6])  # Adam's first steps are lr-sized, RAdam's far smaller
     assert len({row[2] for row in rows}) == 1  # the same first batch and critic for every optimizer
+
+
+def test_task_calibration_table_is_the_committed_runs_and_the_script_runs():
+    """docs/results_notes.md's calibration table is results/calibration/random_actions.json's numbers
+    as the script prints them; one episode of a row runs and prints a row in range."""
+    import json
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from task_calibration import ROWS, TASKS, table_rows
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    data = json.loads((ROOT / "results" / "calibration" / "random_actions.json").read_text())
+    assert [r["name"] for r in data["rows"]] == [r.name for r in ROWS]
+    assert len(data["results"]) == len(ROWS) * len(TASKS) and all(r["episodes"] == 200 for r in data["results"])
+    notes = (ROOT / "docs" / "results_notes.md").read_text().splitlines()
+    for cells in table_rows(data["results"]):
+        assert "| " + " | ".join(cells) + " |" in notes, cells
+    r = subprocess.run([sys.executable, "benchmarks/task_calibration.py", "--episodes", "1", "--rows", "0",
+                        "--jobs", "1"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [line for line in r.stdout.splitlines() if line.startswith("| edge 4.5 cm |")]
+    assert len(rows) == 2
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert 0 <= float(cells[2]) <= 100 and float(cells[3]) >= 0 and 0 < float(cells[-1]) < 0.87 * 6.5

@@ -26,7 +26,7 @@ def test_published_kinematics_and_masses():
     joints = {j.name: j for j in om_urdf.JOINTS}
     assert joints["joint3"].xyz == (0.030, -0.0115, 0.264)
     assert joints["joint6"].axis == (1, 0, 0)
-    links = {l.name: l for l in om_urdf.LINKS}
+    links = {link.name: link for link in om_urdf.LINKS}
     assert [links[f"link{i}"].mass for i in range(1, 7)] == [0.856, 0.947, 1.303, 1.160, 0.447, 0.433]
 
 
@@ -120,7 +120,7 @@ def _reach(env, action: torch.Tensor, steps: int = 20) -> tuple[int, float, floa
     limits = torch.tensor([env.agent.joint_velocity[n] for n in env.agent.arm_joint_names])
     dt = 1.0 / env.control_freq
     tool_speed = joint_ratio = 0.0
-    for k in range(1, steps + 1):
+    for k in range(1, steps + 1):  # noqa: B007 (k, the steps taken, is returned after the loop)
         before = _tcp_in_base(env)
         env.step(action)
         tool_speed = max(tool_speed, float(torch.linalg.norm(_tcp_in_base(env) - before)) / dt)

@@ -150,7 +150,8 @@ def test_update_settings_reach_the_update():
     logs = {}
     for setting in ("reference", "preset.smoothing_std=0", "preset.update_steps=joint", "preset.critic_regression=min"):
         with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
-            cfg = compose("config", overrides=["agent=ddpg", "preset=smoke", *([setting] if setting != "reference" else [])])
+            cfg = compose("config",
+                          overrides=["agent=ddpg", "preset=smoke", *([setting] if setting != "reference" else [])])
         torch.manual_seed(0)
         modules = make_agent_modules(A, cfg.preset.encoder, hidden=32)
         updater = build_updater(cfg, modules, None, pretrain=False, target_critic=None, device="cpu", seed=0)

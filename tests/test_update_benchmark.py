@@ -12,7 +12,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from update import FlopCount
+from update import FlopCount  # noqa: E402 (benchmarks/ must be on sys.path first)
 
 
 def test_flop_count_is_two_mnk_for_a_matrix_product_and_counts_backward():
@@ -37,7 +37,8 @@ def _table(lines, first):
 
 def test_update_benchmark_rows_read_back():
     r = subprocess.run([sys.executable, "benchmarks/update.py", "--batch", "8", "--hidden", "32", "--updates", "1",
-                        "--repeats", "1", "--matmul-size", "512"], cwd=ROOT, capture_output=True, text=True, timeout=600)
+                        "--repeats", "1", "--matmul-size", "512"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     lines = r.stdout.splitlines()
     peak = {p: float(v) for p, v in re.findall(r"(fp32|bf16) (\d+) GFLOP/s", lines[0])}
@@ -45,7 +46,7 @@ def test_update_benchmark_rows_read_back():
     rows = _table(lines, "| update |")
     assert len(rows) >= 10 and {row[0].split(", ")[-1] for row in rows} == {"ISCM+DDPG", "ICM+DDPG", "fine-tuning"}
     assert any(row[0].startswith("cpu preset, frozen encoder compiled") for row in rows)
-    for name, per_s, ms, gflop, gflops, fraction, _ in rows:
+    for name, per_s, _ms, gflop, gflops, fraction, _ in rows:
         assert float(gflop) > 0
         # (GFLOP/update is printed to 0.1, GFLOP/s to 1)
         assert float(gflops) == pytest.approx(float(gflop) * float(per_s), abs=0.05 * float(per_s) + 0.5), name
@@ -81,7 +82,7 @@ def test_update_threads_benchmark_rows_read_back():
     precision, peak = re.search(r"(fp32|bf16) matmul 256x256 on \d+ threads (\d+) GFLOP/s", lines[0]).groups()
     rows = _table(lines, "| update |")
     assert [row[1].split(",")[0] for row in rows] == ["one process", "one process", "two side by side"] * 2
-    for update, run, ms, machine_ms, gflop, gflops, fraction in rows:
+    for _update, run, ms, machine_ms, gflop, gflops, fraction in rows:
         # side by side, the machine makes two updates in the pair's time
         assert float(machine_ms) == pytest.approx(float(ms) / (2 if run.startswith("two") else 1), abs=0.06), run
         assert float(gflops) == pytest.approx(float(gflop) / float(machine_ms) * 1000, rel=0.05, abs=0.1), run

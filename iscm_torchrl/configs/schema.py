@@ -13,7 +13,7 @@ enums are ``StrEnum`` s, so a composed value compares and prints as its string.
 
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any, List, Optional
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
@@ -181,7 +181,7 @@ class StudyConfig:
     task: TaskConfig = MISSING
     scene: SceneConfig = field(default_factory=SceneConfig)
     seeds: int = MISSING
-    agents: List[str] = MISSING
+    agents: list[str] = MISSING
     finetune_task: str = MISSING
     root: str = MISSING
     results: str = MISSING

@@ -79,7 +79,8 @@ class ReferenceUpdate:
 
     def __init__(self, encoder, actor, critic, icm=None, *, target_critic=None, encoder_trains=True, gamma=0.99,
                  tau=0.01, lr=1e-4, icm_scale=0.2, crossmodal_scale=0.8, std=0.2, std_clip=0.3, seed=0):
-        self.convnet = copy.deepcopy(encoder.convnet).to(memory_format=torch.contiguous_format)  # as the reference: NCHW
+        # as the reference: NCHW
+        self.convnet = copy.deepcopy(encoder.convnet).to(memory_format=torch.contiguous_format)
         self.actor, self.critic = copy.deepcopy(actor), copy.deepcopy(critic)
         self.critic_target = copy.deepcopy(target_critic if target_critic is not None else critic)
         self.icm = None if icm is None else copy.deepcopy(icm)

@@ -196,8 +196,8 @@ def _diagnostics_section(study: Study) -> list[str]:
     lines = ["", "## Diagnostics", "",
              "Pre-training: the mean intrinsic reward of the batch's samples with and without sound, and the "
              "fraction of the actor's action components within 0.05 of a bound. Fine-tuning: the critic's mean "
-             "Q on the first update's batch, 1,000 frames later and at the stage's end (a Q lies in [-2, 0.98]: -0.02 a "
-             "step, +1 at success; above that the targets bootstrap from where they should not), and the "
+             "Q on the first update's batch, 1,000 frames later and at the stage's end (a Q lies in [-2, 0.98]: "
+             "-0.02 a step, +1 at success; above that the targets bootstrap from where they should not), and the "
              "saturated fraction over the first 1,000 frames of updates and over the stage. Mean ± 95% CI.", ""]
     lines += markdown_table(["agent", "seeds", "reward with sound", "reward without", "saturated actions"], pre,
                             "no pre-training run has finished yet")

@@ -48,7 +48,7 @@ def iqm_interval(values, reps: int | None = None) -> tuple[float, float, float]:
     return _iqm_interval(tuple(_clean(values).tolist()), reps or REPS)
 
 
-@functools.lru_cache(maxsize=None)  # a report asks for the same numbers in a table and a figure
+@functools.cache  # a report asks for the same numbers in a table and a figure
 def _iqm_interval(values: tuple[float, ...], reps: int) -> tuple[float, float, float]:
     from rliable import library as rly
     from rliable import metrics
@@ -70,7 +70,7 @@ def probability_of_improvement(a, b, reps: int | None = None) -> tuple[float, fl
     return _probability_of_improvement(tuple(_clean(a).tolist()), tuple(_clean(b).tolist()), reps or REPS)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _probability_of_improvement(a: tuple[float, ...], b: tuple[float, ...], reps: int) -> tuple[float, float, float]:
     from rliable import library as rly
     from rliable import metrics

@@ -71,7 +71,7 @@ class Study:
     runs: dict[str, dict[int, Path]]
 
     @classmethod
-    def load(cls, root: str | Path, preset: str) -> "Study":
+    def load(cls, root: str | Path, preset: str) -> Study:
         base = Path(root) / preset
         runs: dict[str, dict[int, Path]] = {}
         for agent in AGENT_STAGES:

@@ -28,7 +28,7 @@ and a drop gives ``m * sqrt(2 g h) * (1 + e)``, ``e`` the average of the two bod
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import gymnasium as gym
 from mani_skill.utils.structs import Actor

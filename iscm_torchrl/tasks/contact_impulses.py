@@ -23,11 +23,10 @@ created once for all pairs of all sub-scenes.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
-
 from mani_skill.envs.scene import ManiSkillScene
 from mani_skill.utils.structs import Actor, Link
 
@@ -181,7 +180,8 @@ class ContactImpulseRecorder:
             # Only the velocities are read here (ManiSkill fetches everything after the step).
             px.gpu_fetch_rigid_dynamic_data()
             px.gpu_fetch_articulation_link_velocity()
-            vel = torch.stack([c.linear_velocity for c in self.cubes] + [l.linear_velocity for l in self.robot_links]
+            vel = torch.stack([c.linear_velocity for c in self.cubes]
+                              + [link.linear_velocity for link in self.robot_links]
                               + [torch.zeros(self.num_envs, 3, device=self.device)], dim=1)
             self._raw_v_rel[:, k] = vel[:, self._pair_cube] - vel[:, self._pair_vel_row]
         else:

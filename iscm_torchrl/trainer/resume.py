@@ -28,7 +28,7 @@ from torch import nn
 __all__ = ["ActionReplay", "Replay", "can_replay", "replay_eval_resets"]
 
 
-def can_replay(frames: int, replay: "Replay", workers: int, num_envs: int) -> bool:
+def can_replay(frames: int, replay: Replay, workers: int, num_envs: int) -> bool:
     """Whether a stage stopped after ``frames`` can be replayed exactly: one env in this process and
     every frame still recorded (the buffer has not wrapped around)."""
     return workers == 0 and num_envs == 1 and replay.frames == frames

@@ -17,7 +17,6 @@ from types import ModuleType
 import numpy as np
 import torch
 
-
 NUMPY_MAX_BATCH = 16  # envs
 
 

@@ -26,7 +26,7 @@ envs being reset), are linear in the excitation and the tail: one precomputed re
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from tensordict import TensorDictBase

@@ -12,7 +12,7 @@ Output ``sound_event`` bool [N, 1].
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from tensordict.utils import NestedKey

@@ -24,7 +24,7 @@ Output ``spectrogram`` float32 [N, 1, F, T] = [N, 1, 32, 32]: row ``f`` is frequ
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from tensordict.utils import NestedKey

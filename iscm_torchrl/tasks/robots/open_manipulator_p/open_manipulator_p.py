@@ -19,14 +19,13 @@ gripper's map); the registered ``open_manipulator_p`` is the reference's choice.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import sapien
 import torch
-
-from mani_skill.agents.base_agent import BaseAgent, Keyframe
 from gymnasium import spaces
+from mani_skill.agents.base_agent import BaseAgent, Keyframe
 from mani_skill.agents.controllers import (
     PDEEPosControllerConfig,
     PDJointPosController,
@@ -64,7 +63,7 @@ class PDEEPosIKController(PDJointPosController):
     State (:meth:`get_state`): the goal and the path's current point, [N, J] rad each.
     """
 
-    config: "PDEEPosIKControllerConfig"
+    config: PDEEPosIKControllerConfig
     _goal_qpos = None  # [N, J], rad: the IK solution of the action's target
     _command_qpos = None  # [N, J], rad: the point on the way there that the drives follow now
 
@@ -249,7 +248,7 @@ class OpenManipulatorP(BaseAgent):
         return torch.cat([a, torch.full_like(a[..., :1], gripper)], dim=-1)
 
 
-@lru_cache(maxsize=None)
+@cache
 def configured_agent(ik: str = SceneSettings.ik, ee_floor: float = SceneSettings.ee_floor,
                      arm_speed: str = SceneSettings.arm_speed,
                      gripper: str = SceneSettings.gripper) -> type[OpenManipulatorP]:

@@ -4,8 +4,9 @@ The reference env (xf-zhao/ManipulateSound, ``action_to_targets``) solves every 
 tool's position only, from the same start every step, and takes the best fit whether or not the target
 is reachable: an action means one arm configuration wherever the arm was. :class:`PositionIK` does the
 same with damped least squares (pytorch_kinematics' chain and Jacobian, as ManiSkill's own GPU IK),
-started from the ``rest`` keyframe at every call, keeping the iterate nearest the target; the joints
-the position leaves free point the tool down as far as the position allows.
+started from the same ``q_start`` at every call (the reference's all joints zero, or the ``rest``
+keyframe), keeping the iterate nearest the target; with ``orientation_gain`` > 0 the joints the
+position leaves free also pull the tool towards straight down (0: the position alone, as ikpy).
 
 Solving at every control step would cost tens of milliseconds on a CPU, so the solution is tabulated
 once on a grid over the workspace box and interpolated trilinearly (:meth:`PositionIK.__call__`, torch's
