@@ -40,7 +40,9 @@ def test_binned_means_and_auc():
 
 def test_welch_difference_and_verdicts():
     diff, half = compare([1.0, 1.1, 0.9], [0.0, 0.1, -0.1])
-    assert diff == pytest.approx(1.0) and 0 < half < 1
+    # By hand: each side's variance 0.01 (ddof 1) over 3 seeds, se = sqrt(2 * 0.01 / 3) = 0.0816497;
+    # Welch's dof = (2 v)^2 / (2 v^2 / 2) = 4 with v = 0.01 / 3; t(0.975, 4) = 2.7764451 (the t table).
+    assert diff == pytest.approx(1.0) and half == pytest.approx(2.7764451 * 0.0816497, rel=1e-6)
     assert verdict(diff, half, "positive").startswith("holds")
     assert verdict(-diff, half, "positive").startswith("does not hold")
     assert verdict(0.1, 0.5, "positive").startswith("not shown")

@@ -1,16 +1,16 @@
 # The main job on 2 CPU cores (lite encoder, the reference's 1024-wide MLPs, batch 128, one update
-# every 2 frames interleaved with acting): a short pre-training, then the study's 20,000 fine-tuning
+# every 2 frames interleaved with acting): a short pre-training, then the paper's 30,000 fine-tuning
 # frames from the pre-trained encoder, under 30 minutes here (docs/performance.md).
 name: cpu
 encoder: lite
 hidden: 1024
 pretrain_frames: 8000
-finetune_frames: 20000
+finetune_frames: 30000
 init_random_frames: 4000   # seed frames of uniform random actions (the reference's and URLB's)
 frames_per_batch: 2        # act 2 frames, then update once (the reference)
 update_every: 2
 batch_size: 128
-buffer_size: 20000
+buffer_size: 30000        # every transition of a stage (no wrap: a resume is exact)
 n_step: 2
 gamma: 0.99
 tau: 0.01
