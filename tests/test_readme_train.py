@@ -92,14 +92,15 @@ REPORT = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.report"]
 RECORD = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.record"]
 PROBE = [c for c in COMMANDS if module_of(c) == "iscm_torchrl.probe"]
 ELSEWHERE = [c for c in COMMANDS if module_of(c) in ("iscm_torchrl.demo", "iscm_torchrl.listen")]  # test_commands.py
+LINT = [c for c in COMMANDS if c.startswith(".venv/bin/ruff ")]  # test_commands.py
 
 
 def test_every_readme_command_has_a_test():
-    groups = [SETUP, PYTEST, PIP, TRAIN, SWEEP, SLURM, SLURM_LOCAL, STUDY, REPORT, RECORD, PROBE, ELSEWHERE]
+    groups = [SETUP, PYTEST, PIP, TRAIN, SWEEP, SLURM, SLURM_LOCAL, STUDY, REPORT, RECORD, PROBE, ELSEWHERE, LINT]
     covered = [c for group in groups for c in group]
     assert sorted(covered) == sorted(COMMANDS), f"README commands no test runs: {set(COMMANDS) - set(covered)}"
     # The README's commands as this module expects them (one of each, three trainer runs).
-    assert all(len(g) == 1 for g in (SETUP, PYTEST, PIP, SWEEP, SLURM, SLURM_LOCAL, STUDY, RECORD, PROBE))
+    assert all(len(g) == 1 for g in (SETUP, PYTEST, PIP, SWEEP, SLURM, SLURM_LOCAL, STUDY, RECORD, PROBE, LINT))
     assert len(REPORT) == 2 and sum("page=" in c for c in REPORT) == 1  # round 2's page, and round 3's
     assert len(TRAIN) == 3 and ".venv/bin/python -m iscm_torchrl.train preset=smoke" in TRAIN
 

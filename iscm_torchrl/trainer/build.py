@@ -26,7 +26,7 @@ def scene_kwargs(cfg: DictConfig) -> dict:
     scene = cfg.get("scene")
     if scene is None:
         scene = OmegaConf.load(CONFIG_DIR / "scene" / "round3.yaml")
-        scene.cube_masses = cfg.task.get("cube_masses", scene.cube_masses)
+        scene.cube_masses = (cfg.get("task") or {}).get("cube_masses", scene.cube_masses)
     return SceneSettings(**OmegaConf.to_container(scene, resolve=True, enum_to_str=True)).kwargs()
 
 

@@ -3,7 +3,14 @@ task:
   env_id: PushOutThree-v1
   control_mode: pd_ee_pos
   max_episode_steps: 50
-  cube_masses: real
+scene:
+  cube_size: 0.063
+  cube_masses: reference
+  cube_layout: reference
+  ik: reference
+  ee_floor: 0.03
+  arm_speed: urdf
+  gripper: reference
 agent:
   name: iscm
   curiosity: iscm
@@ -26,12 +33,12 @@ preset:
   encoder: lite
   hidden: 1024
   pretrain_frames: 8000
-  finetune_frames: 20000
-  init_random_frames: 1000
+  finetune_frames: 30000
+  init_random_frames: 4000
   frames_per_batch: 2
   update_every: 2
   batch_size: 128
-  buffer_size: 20000
+  buffer_size: 30000
   n_step: 2
   gamma: 0.99
   tau: 0.01
