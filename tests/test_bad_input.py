@@ -155,7 +155,8 @@ def test_resume_with_other_frames_than_the_run_started_with_is_refused(tmp_path)
 def test_export_dir_in_use_is_refused_and_nothing_created(tmp_path):
     exported = tmp_path / "export"
     exported.mkdir()
-    (exported / "config.yaml").write_text("agent:\n  name: iscm\npreset:\n  name: smoke\n")
+    # an export of this scene (a config without a scene node is one from before it: round 3's env)
+    (exported / "config.yaml").write_text("agent:\n  name: iscm\npreset:\n  name: smoke\nscene: {}\n")
     (exported / "summary.json").write_text('{"pretrain": {}}')  # finished pre-training, no pretrained.pt
     train = ["iscm_torchrl.train", "preset=smoke", "agent=iscm", f"run_dir={tmp_path / 'run'}"]
     assert "holds a run already; continue it with resume=true" in _refused([*train, f"export_dir={exported}"],
@@ -182,7 +183,7 @@ def test_probe_refuses_a_pretraining_restored_from_its_export(tmp_path):
 def test_eval_of_a_ddpg_run_rebuilt_from_its_export_says_fine_tuned_networks_are_not_exported(tmp_path):
     exported = tmp_path / "export"
     exported.mkdir()
-    (exported / "config.yaml").write_text("agent:\n  name: ddpg\npreset:\n  name: smoke\n")
+    (exported / "config.yaml").write_text("agent:\n  name: ddpg\npreset:\n  name: smoke\nscene: {}\n")
     (exported / "summary.json").write_text('{"finetune_scratch": {}}')
     line = _refused(["iscm_torchrl.train", "preset=smoke", "agent=ddpg", "stage=eval", "resume=true",
                      f"run_dir={tmp_path / 'run'}", f"export_dir={exported}"], tmp_path)
@@ -201,3 +202,19 @@ def test_compiling_without_a_cxx_compiler_is_refused_and_nothing_created(tmp_pat
     lines = [ln for ln in r.stderr.splitlines() if ln.strip() and "WARNING" not in ln]
     assert len(lines) == 1 and "preset.compile_frozen_encoder=true needs a C++ compiler" in lines[0], r.stderr[-1500:]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_resume_in_another_scene_is_refused(tmp_path):
+    """A run goes on in the scene it started in: a changed setting is named (and a run config without
+    a scene node, from before 2026-12-25, ran on round 3's env)."""
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text("agent:\n  name: iscm\npreset:\n  name: smoke\nscene:\n  cube_size: 0.07\n")
+    line = _refused(["iscm_torchrl.train", "preset=smoke", "agent=iscm", "resume=true", f"run_dir={run_dir}"],
+                    tmp_path)
+    assert "holds a run in another scene (scene.cube_size=0.07)" in line, line
+    (run_dir / "config.yaml").write_text("agent:\n  name: iscm\npreset:\n  name: smoke\n")
+    line = _refused(["iscm_torchrl.train", "preset=smoke", "agent=iscm", "resume=true", f"run_dir={run_dir}"],
+                    tmp_path)
+    assert "scene.cube_size=0.045" in line and "scene.arm_speed=real" in line, line
+    assert sorted(p.name for p in run_dir.iterdir()) == ["config.yaml"]
