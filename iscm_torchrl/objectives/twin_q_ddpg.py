@@ -6,7 +6,7 @@ one value per sample, so the critic writes the minimum at ``state_action_value``
 actor loss and its value estimator read: the target is the minimum of the target critic's heads)
 and both heads at ``state_action_value_heads``; this subclass changes only the regression, to the
 sum over the heads (``regression="heads"``, the reference's), or keeps DDPGLoss's own regression of
-the minimum (``regression="min"``, our round 1's: only the lower head gets a gradient).
+the minimum (``regression="min"``: only the lower head gets a gradient).
 ``grad_keys`` names inputs whose graph the critic loss keeps (DDPGLoss detaches every input):
 ``["features"]`` lets the critic train the encoder, as URLB's DDPG does.
 

@@ -18,10 +18,10 @@ what the paper's code (``agent/icm.py``, ``agent/ddpg.py`` of xf-zhao/ISCM) runs
    detached features; one step of the actor's optimizer;
 6. ``SoftUpdate`` of the target critic (tau 0.01).
 
-That is ``update_steps="sequential"``, the reference's. ``"joint"`` is our round 1's: every loss of
+That is ``update_steps="sequential"``, the reference's. ``"joint"``: every loss of
 steps 3-5 on the models as they were before the update (the intrinsic reward and the actor's critic
 included), one backward of their sum, then every optimizer's step. ``critic_regression`` is
-:class:`TwinQDDPGLoss`'s ``regression``: ``"heads"`` (the reference's) or ``"min"`` (round 1's).
+:class:`TwinQDDPGLoss`'s ``regression``: ``"heads"`` (the reference's) or ``"min"`` (the minimum alone).
 
 What trains the encoder is ``encoder_loss``: ``"curiosity"`` (pre-training's default, the
 reference), ``"critic"`` (URLB's DDPG: the critic loss, through ``h``), or ``"none"`` (frozen:

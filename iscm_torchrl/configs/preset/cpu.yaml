@@ -22,7 +22,7 @@ eval_episodes: 5
 checkpoint_every: 2000
 precision: bf16           # bf16 autocast where the CPU or GPU has it, else fp32 | fp32
 radam: fused              # fused: RAdam's rectified steps in the fused Adam kernel (CPU) | foreach: torch.optim.RAdam
-update_steps: sequential  # sequential: curiosity, critic, actor each stepped in turn (the reference) | joint: one backward of their sum (round 1)
-critic_regression: heads  # heads: each of Q1, Q2 regressed to the target (the reference) | min: min(Q1, Q2) alone (round 1)
+update_steps: sequential  # sequential: curiosity, critic, actor each stepped in turn (the reference) | joint: every loss on the models before the update, one backward of their sum
+critic_regression: heads  # heads: each of Q1, Q2 regressed to the target (the reference) | min: min(Q1, Q2) alone, only the lower head gets a gradient
 compile_frozen_encoder: true  # fine-tuning's frozen encoder through torch.compile (inductor, weights frozen): 4-8% faster, about 15 s compiling
 finetune_inits: [pr]      # stage=all's fine-tunings: pr (encoder only) | full (encoder, actor, critic) | both; the main job's one

@@ -20,7 +20,7 @@ eval_episodes: 10
 checkpoint_every: 10000
 precision: bf16           # bf16 autocast where the CPU or GPU has it, else fp32 | fp32
 radam: fused              # fused: RAdam's rectified steps in the fused Adam kernel (CPU) | foreach: torch.optim.RAdam
-update_steps: sequential  # sequential: curiosity, critic, actor each stepped in turn (the reference) | joint: one backward of their sum (round 1)
-critic_regression: heads  # heads: each of Q1, Q2 regressed to the target (the reference) | min: min(Q1, Q2) alone (round 1)
+update_steps: sequential  # sequential: curiosity, critic, actor each stepped in turn (the reference) | joint: every loss on the models before the update, one backward of their sum
+critic_regression: heads  # heads: each of Q1, Q2 regressed to the target (the reference) | min: min(Q1, Q2) alone, only the lower head gets a gradient
 compile_frozen_encoder: false  # fine-tuning's frozen encoder through torch.compile: checked on the CPU only
 finetune_inits: [full, pr]  # stage=all's fine-tunings: full (encoder, actor, critic), pr (encoder only)
