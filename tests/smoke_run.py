@@ -6,11 +6,20 @@ import json
 from pathlib import Path
 
 import pytest
-import yaml
+from hydra import compose, initialize_config_module
+from omegaconf import OmegaConf
 
 from iscm_torchrl.study.variants import AGENT_STAGES
 
-SMOKE = yaml.safe_load((Path(__file__).resolve().parents[1] / "iscm_torchrl/configs/preset/smoke.yaml").read_text())
+
+def preset(name: str) -> dict:
+    """The preset ``name`` as the trainer composes it (a preset file sets only what differs from its base)."""
+    with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        cfg = compose("config", overrides=[f"preset={name}"])
+    return OmegaConf.to_container(cfg.preset, resolve=True, enum_to_str=True)
+
+
+SMOKE = preset("smoke")
 
 
 def read_csv(path: Path) -> list[tuple[int, float]]:

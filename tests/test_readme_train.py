@@ -36,6 +36,7 @@ import yaml
 from iscm_torchrl.study.variants import AGENT_STAGES
 
 from .smoke_run import SMOKE, check_smoke_run
+from .smoke_run import preset as composed_preset
 
 REPO = Path(__file__).resolve().parents[1]
 README = (REPO / "README.md").read_text()
@@ -212,7 +213,7 @@ def test_train_command(command, tmp_path):
     preset, from a scratch repo root: the README's run directory with every stage finished."""
     # the README preset's fine-tunings kept at the smoke scale (the main job's cpu preset: pr alone)
     preset = value(command, "preset") if "preset=" in command else "cpu"  # config.yaml's default
-    inits = yaml.safe_load((REPO / f"iscm_torchrl/configs/preset/{preset}.yaml").read_text())["finetune_inits"]
+    inits = composed_preset(preset)["finetune_inits"]
     command = edit(command, preset="smoke", **{"preset.finetune_inits": f"[{','.join(inits)}]"}, **SMALL)
     stages = ("pretrain", *(f"finetune_{init}" for init in ("full", "pr") if init in inits))
     composed = run(command, tmp_path, "--cfg=job", "--resolve").stdout
