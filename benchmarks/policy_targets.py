@@ -3,10 +3,9 @@
 Usage: ``python benchmarks/policy_targets.py RUN [RUN ...] [--seed 0]`` where each ``RUN`` is a run
 directory with ``config.yaml`` and ``checkpoints/pretrain_final.pt``. One deterministic episode of the
 run's pre-training task (reset with ``--seed``, no acting noise); each action's arm part is the
-``pd_ee_pos`` target in the robot's base frame (m), mapped onto ``OpenManipulatorP.ee_workspace`` as
-the controller maps it (ManiSkill's ``clip_and_scale_action``). Prints one markdown row a run: the targets' mean and
-standard
-deviation per axis (x forward, y lateral, z height), the fraction of action components (gripper
+``pd_ee_pos`` target in the robot's base frame (m), mapped onto the run's scene's ``ee_workspace`` as
+the controller maps it (ManiSkill's ``clip_and_scale_action``). Prints one markdown row a run: the
+targets' mean and standard deviation per axis (x forward, y lateral, z height), the fraction of action components (gripper
 included, as the trainer's ``action_saturation``) within 0.05 of a bound, and the episode's impacts
 ((step, cube) pairs with an impact, as the study counts them).
 """
@@ -23,8 +22,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from iscm_torchrl.envs import make_env
 from iscm_torchrl.objectives.update import SATURATION
-from iscm_torchrl.tasks.robots.open_manipulator_p import OpenManipulatorP
-from iscm_torchrl.trainer.build import load_acting_policy
+from iscm_torchrl.trainer.build import env_kwargs, load_acting_policy
 
 from _report import print_table
 
@@ -32,8 +30,8 @@ from _report import print_table
 def targets(run: Path, seed: int) -> tuple[torch.Tensor, torch.Tensor, int]:
     """The episode's actions [T, 4] in [-1, 1], their arm targets [T, 3] (m, base frame), its impacts."""
     cfg = OmegaConf.load(run / "config.yaml")
-    env = make_env(cfg.task.env_id, sound=True, seed=seed, control_mode=cfg.task.control_mode,
-                   cube_masses=str(cfg.task.get("cube_masses", "real")))
+    env = make_env(cfg.task.env_id, sound=True, seed=seed, **env_kwargs(cfg, cfg.task))  # the run's own scene
+    workspace = env.base_env.maniskill_env.agent.ee_workspace
     policy = load_acting_policy(run / "checkpoints" / "pretrain_final.pt", cfg.preset, env)
     actions, impacts = [], 0
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
@@ -47,7 +45,7 @@ def targets(run: Path, seed: int) -> tuple[torch.Tensor, torch.Tensor, int]:
             td = step_mdp(td)
     env.close()
     a = torch.stack(actions)
-    return a, clip_and_scale_action(a[:, :3], *(torch.tensor(v) for v in OpenManipulatorP.ee_workspace)), impacts
+    return a, clip_and_scale_action(a[:, :3], *(torch.tensor(v) for v in workspace)), impacts
 
 
 def main() -> None:
