@@ -5,8 +5,8 @@ directory with ``config.yaml`` and ``checkpoints/pretrain_final.pt``. One determ
 run's pre-training task (reset with ``--seed``, no acting noise); each action's arm part is the
 ``pd_ee_pos`` target in the robot's base frame (m), mapped onto the run's scene's ``ee_workspace``
 as the controller maps it (ManiSkill's ``clip_and_scale_action``). Prints one markdown row a run: the
-targets' mean and standard deviation per axis (x forward, y lateral, z height), the fraction of action components (gripper
-included, as the trainer's ``action_saturation``) within 0.05 of a bound, and the episode's impacts
+targets' mean and standard deviation per axis (x forward, y lateral, z height), the fraction of
+action components (gripper included, as the trainer's ``action_saturation``) within 0.05 of a bound, and the episode's impacts
 ((step, cube) pairs with an impact, as the study counts them).
 """
 
