@@ -6,8 +6,8 @@ run's pre-training task (reset with ``--seed``, no acting noise); each action's 
 ``pd_ee_pos`` target in the robot's base frame (m), mapped onto the run's scene's ``ee_workspace``
 as the controller maps it (ManiSkill's ``clip_and_scale_action``). Prints one markdown row a run: the
 targets' mean and standard deviation per axis (x forward, y lateral, z height), the fraction of
-action components (gripper included, as the trainer's ``action_saturation``) within 0.05 of a bound, and the episode's impacts
-((step, cube) pairs with an impact, as the study counts them).
+action components (gripper included, as the trainer's ``action_saturation``) within 0.05 of a bound,
+and the episode's impacts ((step, cube) pairs with an impact, as the study counts them).
 """
 
 from __future__ import annotations
