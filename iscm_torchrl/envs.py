@@ -48,6 +48,7 @@ INFO_KEYS: dict[str, tuple[str, torch.dtype]] = {
     "material_id": ("material_id", torch.int64),
     "mic_distance": ("mic_distance", torch.float32),
     "cube_displacement": ("cube_displacement", torch.float32),
+    "tcp_height": ("tcp_height", torch.float32),
 }
 
 

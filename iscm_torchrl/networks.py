@@ -9,7 +9,8 @@
 - :class:`TwinCritic`: its own 50-d trunk, the action concatenated, two Q heads 1024-1024; it
   writes both heads and their minimum (clipped double-Q).
 - :class:`RandomShift`: random-shift augmentation (replicate pad 4, random crop) on uint8 pixels.
-- :func:`exploration_noise`: acting noise, Gaussian std 0.2, unclipped, the action clamped to [-1, 1].
+- :func:`exploration_noise`: acting noise, Gaussian std 0.2 (or a schedule's), unclipped, the action clamped
+  to [-1, 1].
 - :class:`SmoothingNoise`: the reference's noise on the actions of the TD target and the actor
   loss (std 0.2 clipped at 0.3, clamped to [-1 + 1e-6, 1 - 1e-6] with a straight-through gradient).
 
@@ -28,6 +29,8 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torch.nn import functional as F
 from torchrl.envs.utils import ExplorationType, exploration_type
+
+from iscm_torchrl.noise_schedule import parse_schedule
 
 __all__ = ["ENCODER_STRIDES", "Encoder", "Actor", "TwinCritic", "RandomShift", "AgentModules", "make_agent_modules",
            "exploration_noise", "ExplorationNoise", "SmoothingNoise", "orthogonal_init"]
@@ -102,8 +105,12 @@ class Actor(nn.Module):
         self.policy = _mlp(TRUNK_DIM, action_dim, hidden)
         self.apply(orthogonal_init)
 
+    def pre_tanh(self, features: torch.Tensor) -> torch.Tensor:
+        """The action before its tanh [B, A] (what a pre-activation penalty reads)."""
+        return self.policy(self.trunk(features))
+
     def forward(self, features: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.policy(self.trunk(features)))
+        return torch.tanh(self.pre_tanh(features))
 
 
 class TwinCritic(nn.Module):
@@ -163,12 +170,26 @@ def exploration_noise(action: torch.Tensor, std: float = ACTING_STD,
 
 class ExplorationNoise(nn.Module):
     """:func:`exploration_noise` on the action, except under a deterministic exploration type
-    (TorchRL's ``set_exploration_type``, as in evaluation)."""
+    (TorchRL's ``set_exploration_type``, as in evaluation).
+
+    Its std follows ``schedule`` (:func:`iscm_torchrl.noise_schedule.parse_schedule`: ``"0.2"``, the
+    reference's constant, or ``"linear(init, final, duration)"`` over frames); :meth:`step` sets it
+    for a frame count, as TorchRL's annealed exploration modules are stepped by the training loop.
+    """
+
+    def __init__(self, schedule: str = str(ACTING_STD)):
+        super().__init__()
+        self.std_at = parse_schedule(schedule)
+        self.std = self.std_at(0)
+
+    def step(self, frames: int) -> None:
+        """Set the std to the schedule's at ``frames`` (the stage's frames so far)."""
+        self.std = self.std_at(frames)
 
     def forward(self, action: torch.Tensor) -> torch.Tensor:
         if exploration_type() in (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN):
             return action
-        return exploration_noise(action)
+        return exploration_noise(action, self.std)
 
 
 class SmoothingNoise(nn.Module):

@@ -4,13 +4,16 @@ The values and their comments stay in the YAML files beside this module; the dat
 key's type, and the enums the values a key allows. Hydra merges each YAML file into its schema
 when it composes a config, so an unknown key, a value of the wrong type (``seed=abc``,
 ``preset.gamma=abc``) or a value outside an enum (``stage=train``) is refused before the command
-runs, in hydra's words. What a schema cannot say (ranges, files that exist, CUDA) is checked by
-hand in :mod:`iscm_torchrl.trainer.config_check`.
+runs, in hydra's words. A field made with :func:`ranged` also says the range its value must be in
+(``metadata``: what is allowed, in words, and the test), which
+:func:`iscm_torchrl.trainer.config_check.check_ranges` applies; what a schema cannot say (files that
+exist, CUDA, how values fit together) is checked by hand there.
 
 Each primary YAML file names its schema first in its defaults list (``- train_schema``); the
 enums are ``StrEnum`` s, so a composed value compares and prints as its string.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, Optional
@@ -18,10 +21,32 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from iscm_torchrl.noise_schedule import FORMS, parse_schedule
 from iscm_torchrl.scene import ALLOWED, SceneSettings
 
 __all__ = ["AgentConfig", "ListenConfig", "DemoConfig", "PresetConfig", "ProbeConfig", "RecordConfig", "ReportConfig",
            "SceneConfig", "StudyConfig", "TaskConfig", "TrainConfig"]
+
+
+def ranged(default: Any, allowed: str, ok: Callable[[Any], bool]) -> Any:
+    """A dataclass field whose value must pass ``ok``; ``allowed`` says in words what passes (the
+    refusal reads ``<key> must be <allowed>, got <value>``). A null passes: a key the agent has no use for."""
+    return field(default=default, metadata={"allowed": allowed, "ok": ok})
+
+
+def _is_schedule(text: str) -> bool:
+    try:
+        parse_schedule(text)
+    except ValueError:
+        return False
+    return True
+
+
+POSITIVE_WHOLE = ("a positive whole number", lambda v: v > 0)
+WHOLE = ("a whole number >= 0", lambda v: v >= 0)
+POSITIVE = ("positive", lambda v: v > 0)
+UNIT = ("in [0, 1]", lambda v: 0.0 <= v <= 1.0)
+DISCOUNT = ("in (0, 1]", lambda v: 0.0 < v <= 1.0)
 
 
 # The values a key allows (hydra refuses the rest). Each member's value is its name.
@@ -86,18 +111,24 @@ class AgentConfig:
     finetune_encoder_loss: FinetuneEncoderLoss = MISSING
     objective: Optional[Objective] = None
     encoder_loss: Optional[EncoderLoss] = None
-    icm_scale: Optional[float] = None
-    loss_scale: Optional[float] = None
-    beta: Optional[float] = None
-    eps: Optional[float] = None
+    icm_scale: Optional[float] = ranged(None, *POSITIVE)
+    loss_scale: Optional[float] = ranged(None, *POSITIVE)
+    beta: Optional[float] = ranged(None, *UNIT)
+    eps: Optional[float] = ranged(None, *POSITIVE)
     mode: Optional[CrossmodalMode] = None
-    crossmodal_scale: Optional[float] = None
-    omega: Optional[float] = None
-    alpha: Optional[float] = None
-    lam: Optional[float] = None
+    crossmodal_scale: Optional[float] = ranged(None, *POSITIVE)
+    omega: Optional[float] = ranged(None, *POSITIVE)
+    alpha: Optional[float] = ranged(None, *UNIT)
+    lam: Optional[float] = ranged(None, *UNIT)
     batch_mean_crossmodal: Optional[bool] = None
     # configs written before 2026-12-21: the policy acts
     acting: Acting = Acting.policy
+    # pre-training's exploration remedies (issue 57); each default is the reference's agent, and
+    # configs written before 2026-12-25 have none of them
+    actor_warmup: int = ranged(0, *WHOLE)
+    pre_tanh_weight: float = ranged(0.0, ">= 0", lambda v: v >= 0)
+    stddev_schedule: str = ranged("0.2", FORMS, _is_schedule)
+    seed_hold: int = ranged(1, "a whole number >= 1", lambda v: v >= 1)
 
 
 @dataclass
@@ -106,23 +137,23 @@ class PresetConfig:
 
     name: str = MISSING
     encoder: EncoderSize = MISSING
-    hidden: int = MISSING
-    pretrain_frames: int = MISSING
-    finetune_frames: int = MISSING
-    init_random_frames: int = MISSING
-    frames_per_batch: int = MISSING
-    update_every: int = MISSING
-    batch_size: int = MISSING
-    buffer_size: int = MISSING
-    n_step: int = MISSING
-    gamma: float = MISSING
-    tau: float = MISSING
-    lr: float = MISSING
-    smoothing_std: float = MISSING
-    eval_every: int = MISSING
-    log_every: int = MISSING
-    eval_episodes: int = MISSING
-    checkpoint_every: int = MISSING
+    hidden: int = ranged(MISSING, *POSITIVE_WHOLE)
+    pretrain_frames: int = ranged(MISSING, *POSITIVE_WHOLE)
+    finetune_frames: int = ranged(MISSING, *POSITIVE_WHOLE)
+    init_random_frames: int = ranged(MISSING, *WHOLE)
+    frames_per_batch: int = ranged(MISSING, *POSITIVE_WHOLE)
+    update_every: int = ranged(MISSING, *POSITIVE_WHOLE)
+    batch_size: int = ranged(MISSING, *POSITIVE_WHOLE)
+    buffer_size: int = ranged(MISSING, *POSITIVE_WHOLE)
+    n_step: int = ranged(MISSING, *POSITIVE_WHOLE)
+    gamma: float = ranged(MISSING, *DISCOUNT)
+    tau: float = ranged(MISSING, *DISCOUNT)
+    lr: float = ranged(MISSING, *POSITIVE)
+    smoothing_std: float = ranged(MISSING, ">= 0 (0: deterministic actions)", lambda v: v >= 0)
+    eval_every: int = ranged(MISSING, *POSITIVE_WHOLE)
+    log_every: int = ranged(MISSING, *POSITIVE_WHOLE)
+    eval_episodes: int = ranged(MISSING, *POSITIVE_WHOLE)
+    checkpoint_every: int = ranged(MISSING, *POSITIVE_WHOLE)
     precision: Precision = MISSING
     radam: RAdamStep = MISSING
     # defaults: configs written before 2026-12-21 have none of these

@@ -23,6 +23,17 @@ steps 3-5 on the models as they were before the update (the intrinsic reward and
 included), one backward of their sum, then every optimizer's step. ``critic_regression`` is
 :class:`TwinQDDPGLoss`'s ``regression``: ``"heads"`` (the reference's) or ``"min"`` (the minimum alone).
 
+Two settings change the actor's part, both off by default (the reference's agent):
+``actor_warmup=K`` leaves the actor unstepped for the stage's first K updates, so that it first follows
+a critic that has fitted K batches: a critic warm-up, TD3's delayed actor taken as one delay at the
+start (sfujim/TD3 ``TD3.py`` steps the actor every ``policy_freq``-th critic update, 2; TorchRL's
+``sota-implementations/td3`` the same as ``optim.policy_update_delay``); the target critic's soft
+update goes on every update, as here otherwise. ``pre_tanh_weight=w`` adds
+``w * mean_batch(sum_actions(u ** 2))`` on the actor's pre-tanh outputs ``u`` to its loss (rlkit's
+``policy_pre_activation_weight``, ``rlkit/torch/ddpg/ddpg.py``, the same form; default 0 there too): a
+saturated tanh has almost no gradient to leave its bound, and the penalty pulls ``u`` back.
+:attr:`updates` counts the updates (the trainer restores it on a resume).
+
 What trains the encoder is ``encoder_loss``: ``"curiosity"`` (pre-training's default, the
 reference), ``"critic"`` (URLB's DDPG: the critic loss, through ``h``), or ``"none"`` (frozen:
 fine-tuning's default, DDPG from scratch of the reference included). The actor never does.
@@ -94,6 +105,8 @@ class CuriosityDDPG(nn.Module):
         update_steps: ``"sequential"`` or ``"joint"`` (see the module docstring).
         critic_regression: ``"heads"`` or ``"min"`` (see the module docstring).
         compile_frozen_encoder: compile a frozen encoder for the update's passes (see the module docstring).
+        actor_warmup: updates before the actor's first step (0: from the first; see the module docstring).
+        pre_tanh_weight: weight of the penalty on the actor's pre-tanh outputs (0: none).
         seed: seed of the update's generator (the shifts and the smoothing noise; checkpointed).
     """
 
@@ -102,7 +115,8 @@ class CuriosityDDPG(nn.Module):
                  augment: bool = True, smoothing_std: float = 0.2, smoothing_clip: float = 0.3,
                  target_critic: TensorDictModule | None = None, precision: str = "fp32", radam: str = "fused",
                  update_steps: str = "sequential", critic_regression: str = "heads",
-                 compile_frozen_encoder: bool = False, seed: int = 0):
+                 compile_frozen_encoder: bool = False, actor_warmup: int = 0, pre_tanh_weight: float = 0.0,
+                 seed: int = 0):
         super().__init__()
         if stage not in STAGES:
             raise ValueError(f"unknown stage {stage!r}; allowed: {', '.join(STAGES)}")
@@ -123,7 +137,10 @@ class CuriosityDDPG(nn.Module):
             raise ValueError(f"unknown update_steps {update_steps!r}; allowed: {', '.join(UPDATE_STEPS)}")
         if critic_regression not in REGRESSIONS:
             raise ValueError(f"unknown critic_regression {critic_regression!r}; allowed: {', '.join(REGRESSIONS)}")
+        if actor_warmup < 0 or pre_tanh_weight < 0:
+            raise ValueError(f"actor_warmup ({actor_warmup}) and pre_tanh_weight ({pre_tanh_weight}) must be >= 0")
         self.stage, self.encoder_loss, self.precision = stage, encoder_loss, precision
+        self.actor_warmup, self.pre_tanh_weight, self.updates = int(actor_warmup), float(pre_tanh_weight), 0
         self.joint = update_steps == "joint"
         self.modules = modules
         self.encoder = modules.encoder
@@ -198,11 +215,18 @@ class CuriosityDDPG(nn.Module):
             self._step(out["loss_value"], "critic", *(("encoder",) if self.encoder_loss == "critic" else ()))
         with self._autocast():
             out["loss_actor"], _ = self.ddpg.loss_actor(td)
+            if self.pre_tanh_weight:
+                pre_tanh = self.modules.actor.module.pre_tanh(td.get("features").detach()).float()
+                out["loss_pre_tanh"] = self.pre_tanh_weight * pre_tanh.pow(2).sum(-1).mean()
+        actor_losses = ("loss_actor", "loss_pre_tanh")
+        steps_actor = self.updates >= self.actor_warmup
         if self.joint:
-            self._step(_loss_sum(out), *self.optimizers)
-        else:
-            self._step(out["loss_actor"], "actor")
+            losses = {k: v for k, v in out.items() if steps_actor or k not in actor_losses}
+            self._step(_loss_sum(losses), *(n for n in self.optimizers if steps_actor or n != "actor"))
+        elif steps_actor:
+            self._step(_loss_sum({k: out[k] for k in actor_losses if k in out}), "actor")
         self.target_updater.step()
+        self.updates += 1
         with torch.no_grad(), self._autocast():
             action = self.modules.actor.module(td.get("features").detach()).float()
         out["q_value"] = value["pred_value"].mean()

@@ -23,7 +23,8 @@ steps.
 step's substeps) and, per substep, ``impact_impulse_substeps``, ``impact_partner`` and ``scrape``
 [N, C, S] (see :mod:`iscm_torchrl.tasks.contact_impulses`), with ``material_id`` and
 ``mic_distance`` [N, C], and ``cube_displacement`` [N, C] (m, each cube's xy distance from where
-the episode placed it: how far exploration moved it).
+the episode placed it: how far exploration moved it), and ``tcp_height`` [N] (m, the tool centre
+point above the table top: where the arm explores).
 
 **Settings** (keyword arguments of ``gym.make``, each defaulting to the reference's fact or, where the
 reference leaves it open, to the calibration's choice, docs/results_notes.md): ``cube_size``,
@@ -233,7 +234,8 @@ class PushOutEnv(BaseEnv):
         pos = self.impulses.cube_positions()  # [N, C, 3]
         outside = torch.linalg.norm(pos[..., :2], dim=-1) > CIRCLE_RADIUS  # circle centre at the origin
         displacement = torch.linalg.norm(pos[..., :2] - self._cube_start_xy, dim=-1)
-        return dict(success=outside.all(dim=-1), cube_displacement=displacement, **self.impulses.info(pos))
+        return dict(success=outside.all(dim=-1), cube_displacement=displacement,
+                    tcp_height=self.agent.tcp.pose.p[..., 2], **self.impulses.info(pos))
 
     def _get_obs_agent(self):
         # The paper's agent sees pixels only: no proprioception unless the state is asked for.

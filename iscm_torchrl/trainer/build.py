@@ -3,6 +3,7 @@ policy, the replay buffer, the loggers, and fine-tuning's start from a pre-train
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 
 import torch
@@ -57,33 +58,42 @@ class EnvFactory:
         return build_env(self.cfg, self.task, self.sound, self.seed)
 
 
+def signature_kwargs(constructor, *nodes: DictConfig) -> dict:
+    """The keyword-only arguments of ``constructor`` that the config ``nodes`` hold (a later node's
+    value wins), as plain values: a config group reaches a constructor by the names they share, so a
+    new setting is its schema field, its YAML line and the constructor's parameter."""
+    names = {n for n, p in inspect.signature(constructor).parameters.items() if p.kind is p.KEYWORD_ONLY}
+    values = {}
+    for node in nodes:
+        plain = OmegaConf.to_container(node, resolve=True)
+        values.update({k: v for k, v in plain.items() if k in names})
+    return values
+
+
 def build_curiosity(cfg: DictConfig, feature_dim: int, action_dim: int):
-    """The agent's curiosity loss (``ICMLoss`` or ``ISCMLoss``), or None for DDPG."""
+    """The agent's curiosity loss (``ICMLoss`` or ``ISCMLoss``, from the agent's keys of the same
+    names), or None for DDPG."""
     from iscm_torchrl.objectives import ICMLoss, ISCMLoss
 
-    a, hidden = cfg.agent, cfg.preset.hidden
-    common = dict(hidden=hidden, objective=a.objective, icm_scale=a.icm_scale, loss_scale=a.loss_scale, beta=a.beta,
-                  eps=a.eps)
-    if a.curiosity == "icm":
-        return ICMLoss(feature_dim, action_dim, **common)
-    if a.curiosity == "iscm":
-        return ISCMLoss(feature_dim, action_dim, mode=a.mode, crossmodal_scale=a.crossmodal_scale, omega=a.omega,
-                        alpha=a.alpha, lam=a.lam, batch_mean_crossmodal=a.batch_mean_crossmodal, **common)
-    return None
+    loss = {"icm": ICMLoss, "iscm": ISCMLoss}.get(str(cfg.agent.curiosity))
+    if loss is None:
+        return None
+    return loss(feature_dim, action_dim, hidden=cfg.preset.hidden, **signature_kwargs(loss, cfg.agent))
 
 
 def build_updater(cfg: DictConfig, modules, curiosity, *, pretrain: bool, target_critic, device, seed: int):
     """The stage's update (:class:`~iscm_torchrl.objectives.CuriosityDDPG`) with the preset's settings
-    and the agent's encoder loss for the stage; ``target_critic``: the critic the target starts from."""
+    of its names; in pre-training the agent's too (its encoder loss and exploration remedies),
+    fine-tuning the agent's ``finetune_encoder_loss`` and the reference's actor;
+    ``target_critic``: the critic the target starts from."""
     from iscm_torchrl.objectives import CuriosityDDPG
 
-    p = cfg.preset
+    agent = signature_kwargs(CuriosityDDPG, cfg.agent) if pretrain else {
+        "encoder_loss": cfg.agent.finetune_encoder_loss}
+    kwargs = {**signature_kwargs(CuriosityDDPG, cfg.preset), **agent,
+              "precision": resolve_precision(cfg.preset.precision, device)}
     return CuriosityDDPG(modules, curiosity, stage="pretrain" if pretrain else "finetune",
-                         encoder_loss=cfg.agent.encoder_loss if pretrain else cfg.agent.finetune_encoder_loss,
-                         gamma=p.gamma, tau=p.tau, lr=p.lr, smoothing_std=p.smoothing_std,
-                         target_critic=target_critic, precision=resolve_precision(p.precision, device),
-                         radam=p.radam, update_steps=p.update_steps, critic_regression=p.critic_regression,
-                         compile_frozen_encoder=p.compile_frozen_encoder, seed=seed)
+                         target_critic=target_critic, seed=seed, **kwargs)
 
 
 def load_pretrained(modules, state: dict, init: str) -> None:
@@ -103,14 +113,15 @@ def load_pretrained(modules, state: dict, init: str) -> None:
         modules.critic.apply(orthogonal_init)
 
 
-def build_policy(modules):
-    """Encoder, actor and exploration noise (std 0.2, unclipped) for acting."""
+def build_policy(modules, stddev_schedule: str = "0.2"):
+    """Encoder, actor and exploration noise (unclipped; its std ``stddev_schedule``'s, the
+    reference's constant 0.2 by default) for acting."""
     from tensordict.nn import TensorDictModule, TensorDictSequential
 
     from iscm_torchrl.networks import ExplorationNoise
 
     encode = modules.encoder
-    noise = TensorDictModule(ExplorationNoise(), in_keys=["action"], out_keys=["action"])
+    noise = TensorDictModule(ExplorationNoise(stddev_schedule), in_keys=["action"], out_keys=["action"])
     return TensorDictSequential(encode, modules.actor, noise)
 
 

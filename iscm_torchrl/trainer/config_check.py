@@ -9,6 +9,7 @@ behind; a command prints ``error: <message>`` and exits with code 2.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib.util
 import os
@@ -23,15 +24,13 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 import iscm_torchrl.configs  # noqa: F401  (registers the configs' types in hydra's ConfigStore)
+from iscm_torchrl.configs.schema import AgentConfig, PresetConfig
+from iscm_torchrl.noise_schedule import parse_schedule
 
-__all__ = ["ConfigError", "check_argv", "check_config", "check_output_file", "check_scene", "check_seed",
-           "check_writable_dir", "exit_on_config_error", "run_checked"]
+__all__ = ["ConfigError", "check_argv", "check_config", "check_output_file", "check_ranges", "check_scene",
+           "check_seed", "check_writable_dir", "exit_on_config_error", "run_checked"]
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
-
-POSITIVE = ("pretrain_frames", "finetune_frames", "frames_per_batch", "batch_size", "buffer_size", "n_step",
-            "update_every", "eval_every", "log_every", "eval_episodes", "checkpoint_every", "hidden")
-
 
 class ConfigError(ValueError):
     """A bad command-line or config value; the message names it and what is allowed."""
@@ -181,8 +180,8 @@ def check_scene(cfg: DictConfig) -> None:
 
 
 def check_config(cfg: DictConfig) -> None:
-    """Check what the trainer's schema (configs/schema.py) cannot say: ranges, the CUDA a device
-    needs, optional packages, and how values fit together."""
+    """Check the ranges the trainer's schema (configs/schema.py) gives, and what it cannot say: the
+    CUDA a device needs, optional packages, and how values fit together."""
     check_seed(cfg.seed)
     if not cfg.run_dir.strip():
         raise ConfigError(f"run_dir must be a directory path, got {cfg.run_dir!r}")
@@ -194,12 +193,8 @@ def check_config(cfg: DictConfig) -> None:
         raise ConfigError(f"threads must be a whole number >= 1 or null, got {cfg.threads!r}")
     if cfg.agent.curiosity == "none" and cfg.stage == "pretrain":
         raise ConfigError(f"agent={cfg.agent.name} has no pre-training; allowed stages: all, finetune, eval")
-    for key in POSITIVE:
-        if cfg.preset[key] <= 0:
-            raise ConfigError(f"preset.{key} must be a positive whole number, got {cfg.preset[key]!r}")
-    if cfg.preset.init_random_frames < 0:
-        raise ConfigError(f"preset.init_random_frames must be a whole number >= 0, got "
-                          f"{cfg.preset.init_random_frames!r}")
+    check_ranges(cfg.preset, PresetConfig, "preset")
+    check_ranges(cfg.agent, AgentConfig, "agent")
     for key in ("pretrain_frames", "finetune_frames"):
         if cfg.preset[key] % cfg.preset.frames_per_batch:
             raise ConfigError(f"preset.{key} ({cfg.preset[key]}) must be a multiple of preset.frames_per_batch "
@@ -227,15 +222,11 @@ def check_config(cfg: DictConfig) -> None:
     if cfg.agent.acting == "random" and cfg.stage == "all" and "pr" not in inits:
         raise ConfigError(f"agent={cfg.agent.name} acts at random in pre-training and fine-tunes its encoder alone: "
                           f"preset.finetune_inits must list pr, got {inits!r}")
-    if not 0.0 < cfg.preset.gamma <= 1.0:
-        raise ConfigError(f"preset.gamma must be in (0, 1], got {cfg.preset.gamma!r}")
-    if not 0.0 < cfg.preset.tau <= 1.0:
-        raise ConfigError(f"preset.tau must be in (0, 1], got {cfg.preset.tau!r}")
-    if cfg.preset.smoothing_std < 0.0:
-        raise ConfigError("preset.smoothing_std must be >= 0 (0: deterministic actions), "
-                          f"got {cfg.preset.smoothing_std!r}")
-    if not cfg.preset.lr > 0:
-        raise ConfigError(f"preset.lr must be positive, got {cfg.preset.lr!r}")
+    std_at = parse_schedule(cfg.agent.stddev_schedule)
+    if workers > 0 and (std_at(0) != std_at(cfg.preset.pretrain_frames) or cfg.agent.seed_hold > 1):
+        raise ConfigError(f"agent.stddev_schedule={cfg.agent.stddev_schedule} and agent.seed_hold="
+                          f"{cfg.agent.seed_hold} follow the stage's frames, which the collector's worker copies "
+                          "do not see: use collector.workers=0, or a constant std and seed_hold=1")
     # inductor writes C++ for the CPU: without a compiler the first fine-tuning update would fail
     if cfg.preset.compile_frozen_encoder and cfg.env.device in (None, "cpu") and not _cxx_compiler():
         raise ConfigError("preset.compile_frozen_encoder=true needs a C++ compiler for torch.compile on the CPU "
@@ -254,21 +245,23 @@ def _cxx_compiler() -> str | None:
     return os.environ.get("CXX") or next(filter(None, map(shutil.which, ("g++", "c++", "clang++"))), None)
 
 
-# The agent keys each kind of curiosity reads, with the range each must be in (the schema has them
-# all, null where an agent has no use for them).
+def check_ranges(node: DictConfig, schema: type, prefix: str) -> None:
+    """Raise ConfigError for the first value of ``node`` outside the range its ``schema`` field
+    gives (:func:`iscm_torchrl.configs.schema.ranged`; a null passes), named ``<prefix>.<key>``."""
+    for f in dataclasses.fields(schema):
+        value = node.get(f.name)
+        if "ok" in f.metadata and value is not None and not f.metadata["ok"](value):
+            raise ConfigError(f"{prefix}.{f.name} must be {f.metadata['allowed']}, got {value!r}")
+
+
+# The agent keys each kind of curiosity reads (the schema has them all, null where an agent has no
+# use for them).
 CURIOSITY_KEYS = {"icm": ("objective", "encoder_loss", "icm_scale", "loss_scale", "beta", "eps"),
                   "iscm": ("objective", "encoder_loss", "icm_scale", "loss_scale", "beta", "eps", "mode",
                            "crossmodal_scale", "omega", "alpha", "lam", "batch_mean_crossmodal")}
-UNIT_INTERVAL = ("alpha", "beta", "lam")
-POSITIVE_AGENT = ("omega", "eps", "icm_scale", "loss_scale", "crossmodal_scale")
 
 
 def _check_agent(agent: DictConfig) -> None:
     for key in CURIOSITY_KEYS.get(str(agent.curiosity), ()):
-        value = agent[key]
-        if value is None:
+        if agent[key] is None:
             raise ConfigError(f"agent.{key} is null; agent.curiosity={agent.curiosity} needs it")
-        if key in UNIT_INTERVAL and not 0.0 <= value <= 1.0:
-            raise ConfigError(f"agent.{key} must be in [0, 1], got {value!r}")
-        if key in POSITIVE_AGENT and not value > 0:
-            raise ConfigError(f"agent.{key} must be positive, got {value!r}")

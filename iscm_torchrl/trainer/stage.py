@@ -75,6 +75,11 @@ class Stage:
         return self.name == "pretrain"
 
     @property
+    def noise(self):
+        """The acting policy's :class:`~iscm_torchrl.networks.ExplorationNoise` (stepped by frames)."""
+        return self.policy.module[-1].module
+
+    @property
     def ckpt_path(self) -> Path:
         return checkpoint_paths(self.run_dir, self.name)[0]
 
@@ -145,8 +150,10 @@ def build_stage(cfg: DictConfig, run_dir: Path, stage: str, snapshot: Path | Non
         shutil.rmtree(checkpoint.replay_dir(ckpt_path), ignore_errors=True)
     rb = build_replay_buffer(cfg, ndim=len(env.batch_size) + 1,
                              storage_dir=checkpoint.replay_dir(ckpt_path) / "storage", device=env.device)
+    # pre-training acts with the agent's noise schedule; fine-tuning with the reference's
+    policy = build_policy(modules, **({"stddev_schedule": cfg.agent.stddev_schedule} if pretrain else {}))
     return Stage(cfg=cfg, run_dir=run_dir, name=stage, task=task, seed=seed, env=env, modules=modules,
-                 updater=updater, policy=build_policy(modules), rb=rb,
+                 updater=updater, policy=policy, rb=rb,
                  total=int(p.pretrain_frames if pretrain else p.finetune_frames))
 
 
@@ -167,6 +174,7 @@ def load_checkpoint(st: Stage) -> None:
     st.updater.load_state_dict(state["updater"])
     st.updater.load_optimizer_state_dict(state["optimizer"])
     st.counters, st.metrics = state["counters"], state.get("metrics", [])
+    st.updater.updates = st.counters["updates"]
     st.updater.generator.set_state(state["augment_rng"])
     truncate_csv_logs(st.run_dir, st.name, st.counters["frames"])
     st.replay = Replay(st.rb)
@@ -189,17 +197,23 @@ def random_acting(st: Stage) -> bool:
 
 def make_collector(st: Stage):
     """The collector of the stage's remaining frames, acting with the policy (uniform random actions
-    for the control; the collector's own random policy draws the seed frames the same way). A
-    resumed stage that replays runs from its first frame again, its recorded actions first."""
+    for the control; the collector's own random policy draws the seed frames the same way, or, with
+    the agent's ``seed_hold`` > 1 in pre-training, :class:`~iscm_torchrl.seed_actions.HeldSeedPolicy`).
+    A resumed stage that replays runs from its first frame again, its recorded actions first."""
     from tensordict.nn import TensorDictModule, TensorDictSequential
     from torchrl.collectors import Collector, MultiSyncCollector
     from torchrl.envs.utils import RandomPolicy
 
+    from iscm_torchrl.seed_actions import HeldSeedPolicy
     from iscm_torchrl.trainer.resume import ActionReplay, replay_eval_resets
 
     cfg, p, frames = st.cfg, st.cfg.preset, st.counters["frames"]
     init_random, action_replay = int(p.init_random_frames), None
     acting = RandomPolicy(st.env.action_spec) if random_acting(st) else st.policy
+    if st.pretrain and cfg.agent.seed_hold > 1 and not random_acting(st):  # the collector draws no seed frames
+        acting = HeldSeedPolicy(acting, st.env.action_spec, init_random, cfg.agent.seed_hold,
+                                start=0 if st.replay is not None else frames)
+        init_random = 0
     if st.replay is not None:
         replay_eval_resets(st.eval_env, len(st.counters["evals"]), int(p.eval_episodes))
         action_replay = ActionReplay()
@@ -254,6 +268,7 @@ def collect_and_update(st: Stage, collector) -> None:
     clock, episode_stats = Clock(seconds, st.counters["frames"]), EpisodeStats()
     bar = tqdm(total=st.total, initial=st.counters["frames"], desc=st.name, disable=not st.cfg.progress,
                unit="frames")
+    st.noise.step(st.counters["frames"])
     try:
         for data in collector:
             if st.replay is not None and st.replay.pending:
@@ -261,6 +276,7 @@ def collect_and_update(st: Stage, collector) -> None:
                 continue
             clock.lap("collect")
             data = store(st, data, episode_stats)
+            st.noise.step(st.counters["frames"])  # the std of the next batch's actions
             clock.restart()
             update(st, data, collector)
             clock.lap("update")
