@@ -3,7 +3,7 @@
 Physical constants are SI: density in kg/m^3, friction coefficients dimensionless, restitution is
 the coefficient of restitution of the material against itself. PhysX combines the restitution of
 two touching bodies by their average, so a cube of restitution ``e_c`` dropped on the table
-(``e_t``) bounces with ``(e_c + e_t) / 2``; :func:`pair_restitution` says so in one place.
+(``e_t``) bounces with ``(e_c + e_t) / 2``.
 
 Acoustic constants: ``loss_factor`` (eta, dimensionless) sets the decay of every mode,
 ``d = pi * f * eta`` in 1/s; ``wave_speed`` (m/s, sqrt(E/rho)) and the body's size L set the mode
@@ -26,8 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["AUDIBLE_SCALE", "Material", "MATERIALS", "MATERIAL_NAMES", "CUBE_MATERIALS", "material_id", "get_material",
-           "pair_restitution"]
+__all__ = ["AUDIBLE_SCALE", "Material", "MATERIALS", "MATERIAL_NAMES", "CUBE_MATERIALS", "material_id", "get_material"]
 
 
 @dataclass(frozen=True)
@@ -81,8 +80,3 @@ def material_id(name: str) -> int:
 def get_material(name: str) -> Material:
     """The :class:`Material` row called ``name``."""
     return MATERIALS[material_id(name)]
-
-
-def pair_restitution(a: str, b: str) -> float:
-    """Coefficient of restitution PhysX uses between materials ``a`` and ``b`` (their average)."""
-    return 0.5 * (get_material(a).restitution + get_material(b).restitution)

@@ -7,7 +7,7 @@ import pytest
 import torch
 from mani_skill.utils.structs import Pose
 
-from iscm_torchrl.materials import pair_restitution
+from iscm_torchrl.materials import get_material
 from iscm_torchrl.tasks import CUBE_SIZE, PARTNER_CUBE, PARTNER_ROBOT, PARTNER_TABLE
 from iscm_torchrl.tasks.scripted import scripted_push_actions
 
@@ -44,7 +44,8 @@ def test_drop_impulse_matches_m_sqrt_2gh_1_plus_e(single, h):
     imp, partner, _ = _substep_series(env, 8)
     first = imp[0].nonzero().flatten()[0].item()
     m = cube._bodies[0].mass
-    expect = m * math.sqrt(2 * G * h) * (1 + pair_restitution(material, "table"))
+    restitution = 0.5 * (get_material(material).restitution + get_material("table").restitution)  # PhysX's average
+    expect = m * math.sqrt(2 * G * h) * (1 + restitution)
     assert imp[0, first].item() == pytest.approx(expect, rel=0.08)
     assert partner[0, first].item() == PARTNER_TABLE
     # The impact lands in the substep of the free-fall time sqrt(2h/g) (substeps of 10 ms).

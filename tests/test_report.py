@@ -260,12 +260,13 @@ def test_bands_are_bootstrap_intervals_inside_the_seeds_range(tmp_path):
     import matplotlib.pyplot as plt
 
     from iscm_torchrl.study.figures import _band
+    from iscm_torchrl.study.runs import Study
 
     _fake_run(tmp_path, "ddpg", 0, -1.0)
     _fake_run(tmp_path, "ddpg", 1, 0.5)
-    runs = {s: tmp_path / "cpu" / "ddpg" / f"seed{s}" for s in (0, 1)}
+    study = Study.load(tmp_path, "cpu")
     fig, ax = plt.subplots()
-    _band(ax, runs, "finetune_scratch", "train/episode_reward", 100, 2, "DDPG", "k", False)
+    _band(ax, study, study.runs["ddpg"], "finetune_scratch", "train/episode_reward", 100, 2, "DDPG", "k", False)
     y = np.concatenate([path.vertices[:, 1] for c in ax.collections for path in c.get_paths()])
     plt.close(fig)
     assert y.size and y.min() >= -1.0 and y.max() <= 0.51 + 1e-9

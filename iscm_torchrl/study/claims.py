@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from iscm_torchrl.study.rl_stats import probability_of_improvement
-from iscm_torchrl.study.tables import RANDOM_ACTIONS, fmt_interval
+from iscm_torchrl.study.tables import fmt_interval
+from iscm_torchrl.study.variants import RANDOM_ACTIONS
 
 CLAIM_PREFIXES = ("Fig.", "Sec.", "Control:")  # how a claims table's rows begin
 

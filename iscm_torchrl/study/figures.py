@@ -4,7 +4,7 @@
 :func:`figure_pretrain`: pre-training curves of some metrics per curiosity agent (Fig. 2 and the
 exploration figure); :func:`figure_aggregate`: each variant's IQM with its bootstrap interval.
 :func:`_band` draws one curve (the mean over seeds of each seed's binned curve) with its 95%
-bootstrap band, in the paper's colours (:data:`COLOURS`).
+bootstrap band, in the paper's colours (:data:`~iscm_torchrl.study.variants.COLOURS`).
 """
 
 from __future__ import annotations
@@ -14,19 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from iscm_torchrl.study.rl_stats import bootstrap_mean_band, iqm_interval
-from iscm_torchrl.study.runs import Study, binned, read_scalar
-from iscm_torchrl.study.tables import AGENT_LABELS
-from iscm_torchrl.study.variants import VARIANTS
-
-# The paper's colours: ICM orange, ISCM green, ISCM/Reg red, DDPG grey; -PR dashed; the control (ICM's
-# losses on uniform random actions) brown.
-COLOURS = {"ddpg": "0.45", "ddpg_enc": "0.7", "icm": "tab:orange", "iscm": "tab:green", "iscm_reg": "tab:red",
-           "icm_random": "tab:brown"}
+from iscm_torchrl.study.runs import Study, binned
+from iscm_torchrl.study.variants import AGENT_LABELS, COLOURS, VARIANTS
 
 
-def _band(ax, runs: dict[int, Path], stage: str, metric: str, total: int, bins: int, label: str, colour: str,
-          dashed: bool) -> None:
-    per_seed = np.stack([binned(read_scalar(p, stage, metric), total, bins) for p in runs.values()])
+def _band(ax, study: Study, runs: dict[int, Path], stage: str, metric: str, total: int, bins: int, label: str,
+          colour: str, dashed: bool) -> None:
+    per_seed = np.stack([binned(study.scalar(p, stage, metric), total, bins) for p in runs.values()])
     mean, low, high = bootstrap_mean_band(per_seed)
     x = (np.arange(bins) + 0.5) * total / bins
     ok = ~np.isnan(mean)  # a window shorter than a collected batch can be empty
@@ -47,7 +41,7 @@ def figure_curves(study: Study, variants: tuple[str, ...], title: str, path: Pat
         agent, stage = VARIANTS[v]
         runs = study.finished(agent, stage)
         if runs:
-            _band(ax, runs, stage, "train/episode_reward", study.frames(stage), bins, v, COLOURS[agent],
+            _band(ax, study, runs, stage, "train/episode_reward", study.frames(stage), bins, v, COLOURS[agent],
                   v.endswith("-PR") or v.startswith("DDPG"))
             drawn = True
     if drawn:
@@ -70,8 +64,8 @@ def figure_pretrain(study: Study, metrics: tuple[tuple[str, str], ...], agents: 
     for ax, (metric, ylabel) in zip(axes[0], metrics):
         for agent in agents:
             runs = study.finished(agent, "pretrain")
-            if runs and all(len(read_scalar(p, "pretrain", metric)) for p in runs.values()):
-                _band(ax, runs, "pretrain", metric, total, bins, AGENT_LABELS[agent], COLOURS[agent], False)
+            if runs and all(len(study.scalar(p, "pretrain", metric)) for p in runs.values()):
+                _band(ax, study, runs, "pretrain", metric, total, bins, AGENT_LABELS[agent], COLOURS[agent], False)
                 drawn = True
         ax.set(xlabel="pre-training frames", ylabel=ylabel)
         if ax.get_legend_handles_labels()[0]:

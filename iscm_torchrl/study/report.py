@@ -16,9 +16,8 @@ writes, the same bytes from the same inputs:
   return, with 95% stratified-bootstrap intervals (rliable);
 - ``results.md``: the tables (mean and 95% Student-t interval over seeds; IQM and bootstrap
   intervals), the paper's claims checked by a Welch interval and by the probability of
-  improvement, beside the previous round's verdicts (:data:`PREVIOUS`: round 3's page beside round 2's
-  ``docs/results.md``, round 2's and any other beside round 1's ``docs/round1/results.md``), the fidelity diagnostics,
-  the commands, the commits and the machines.
+  improvement, beside the previous round's verdicts (the round ``docs/rounds.yaml`` puts the preset's
+  page beside), the fidelity diagnostics, the commands, the commits and the machines.
 
 Curves: each seed's episodes are averaged in ``bins`` equal frame windows, then the seeds are
 averaged; the band is the 95% percentile-bootstrap interval of that mean over seeds (no band with
@@ -32,6 +31,7 @@ checks and the previous round's verdicts) and :mod:`~iscm_torchrl.study.figures`
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,7 +41,6 @@ from iscm_torchrl.study.claims import claims, page_sections, previous_verdicts, 
 from iscm_torchrl.study.figures import figure_aggregate, figure_curves, figure_pretrain
 from iscm_torchrl.study.runs import Study
 from iscm_torchrl.study.tables import (
-    AGENT_LABELS,
     EXPLORE,
     diagnostic_rows,
     exploration_rows,
@@ -50,11 +49,25 @@ from iscm_torchrl.study.tables import (
     markdown_table,
     variant_rows,
 )
-from iscm_torchrl.study.variants import AGENT_STAGES, VARIANTS, study_variants
+from iscm_torchrl.study.variants import AGENT_LABELS, AGENT_STAGES, VARIANTS, study_variants
 from iscm_torchrl.trainer.config_check import CONFIG_DIR, ConfigError, check_output_file, check_writable_dir
 
 FIG3 = ("DDPG", "DDPG-Enc", "ICM", "ICM-PR", "ISCM", "ISCM-PR", "ICM-Random-PR")
 FIG4 = ("ISCM", "ISCM-PR", "ISCM/Reg", "ISCM/Reg-PR")
+# The page's figures in its order: file name -> its drawing on (study, path, bins), False where nothing
+# finished to draw. A new figure is a line here.
+FIGURES: dict[str, Callable[[Study, Path, int], bool]] = {
+    "fig2_pretrain_extrinsic.png": lambda study, path, bins: figure_pretrain(
+        study, (("train/episode_reward", "extrinsic episode return (monitored)"),), ("icm", "iscm", "icm_random"),
+        "Fig. 2: extrinsic reward during pre-training", path, bins),
+    "fig3_finetune.png": lambda study, path, bins: figure_curves(study, FIG3, "Fig. 3: fine-tuning", path, bins),
+    "fig4_discriminator_vs_regressor.png": lambda study, path, bins: figure_curves(
+        study, FIG4, "Fig. 4: discriminator vs regressor", path, bins),
+    "fig5_exploration.png": lambda study, path, bins: figure_pretrain(
+        study, tuple((f"explore/{n}", label) for n, label in EXPLORE), tuple(AGENT_LABELS),
+        "Exploration during pre-training", path, bins),
+    "fig6_aggregate.png": lambda study, path, bins: figure_aggregate(variant_rows(study), path),
+}
 TITLE = "# Results: the paper's study at the `{}` preset"
 
 
@@ -71,15 +84,15 @@ class Round:
 
 
 REPO = Path(__file__).resolve().parents[2]
-ROUND1 = Round("round 1", "before the fidelity fixes", "docs/round1/results.md",
-               "The first study (3 seeds, 10,000 fine-tuning frames, the agent of the paper's text and URLB "
-               "rather than of its code), its numbers as they were; its runs are gone, its page and figures "
-               "are in [docs/round1/]({rel}).")
-ROUND2 = Round("round 2", "before the arm went where the action says", "docs/results.md",
-               "The second study (5 seeds, 20,000 fine-tuning frames, the paper code's agent; its arm's IK held "
-               "still on reachable targets and its tool moved about ten times faster than the real arm's), its "
-               "numbers as they are on its page [docs/results.md]({rel}); its runs' files are in `results/study/`.")
-PREVIOUS = {"round3": ROUND2}  # the round each preset's page stands beside; any other preset: round 1
+ROUNDS = REPO / "docs" / "rounds.yaml"  # the earlier rounds and which one each preset's page stands beside
+
+
+def previous_round(preset: str) -> Round:
+    """The earlier round that ``preset``'s page stands beside (:data:`ROUNDS`)."""
+    from omegaconf import OmegaConf
+
+    rounds = OmegaConf.load(ROUNDS)
+    return Round(**rounds.rounds[rounds.beside.get(preset, rounds.beside.default)])
 
 
 def previous_sections(previous: Round) -> list[str]:
@@ -220,8 +233,8 @@ def results_markdown(study: Study, figures: list[str], page: str, figures_rel: s
     """The text of the results page in the folder ``page`` (from the repository's root: its link to
     the previous round): provenance, tables, claims, figure links (``figures_rel``: the figures'
     folder relative to the page), ``notes`` (hand-written, verbatim) and the previous round
-    (:data:`PREVIOUS`). Nothing in it depends on when or where it is made, only on the runs."""
-    previous = PREVIOUS.get(study.preset, ROUND1)
+    (:func:`previous_round`). Nothing in it depends on when or where it is made, only on the runs."""
+    previous = previous_round(study.preset)
     variants, explore = variant_rows(study), exploration_rows(study)
     lines = _heading(study, command)
     lines += _finetune_section(variants)
@@ -250,20 +263,8 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
     figures_dir, results = Path(figures_dir), Path(results)
     figures_dir.mkdir(parents=True, exist_ok=True)
     figures = []
-    jobs = [
-        ("fig2_pretrain_extrinsic.png", lambda p: figure_pretrain(
-            study, (("train/episode_reward", "extrinsic episode return (monitored)"),), ("icm", "iscm", "icm_random"),
-            "Fig. 2: extrinsic reward during pre-training", p, bins)),
-        ("fig3_finetune.png", lambda p: figure_curves(study, FIG3, "Fig. 3: fine-tuning", p, bins)),
-        ("fig4_discriminator_vs_regressor.png", lambda p: figure_curves(
-            study, FIG4, "Fig. 4: discriminator vs regressor", p, bins)),
-        ("fig5_exploration.png", lambda p: figure_pretrain(
-            study, tuple((f"explore/{n}", label) for n, label in EXPLORE), tuple(AGENT_LABELS),
-            "Exploration during pre-training", p, bins)),
-        ("fig6_aggregate.png", lambda p: figure_aggregate(variant_rows(study), p)),
-    ]
-    for name, draw in jobs:
-        if draw(figures_dir / name):
+    for name, draw in FIGURES.items():
+        if draw(study, figures_dir / name, bins):
             figures.append(name)
         else:  # nothing to draw yet: a figure left by an earlier build would no longer be the runs'
             (figures_dir / name).unlink(missing_ok=True)
@@ -276,8 +277,8 @@ def make_report(root: str | Path, preset: str, figures_dir: str | Path, results:
 
 
 def check_same_preset(results: Path, preset: str) -> None:
-    """Raise ConfigError where ``results`` holds another preset's page (round 2's docs/results.md is not
-    overwritten by round 3's report: ``page=docs/round3``)."""
+    """Raise ConfigError where ``results`` holds another preset's page (one preset's page is never
+    overwritten by another's report: ``page=docs/<preset>``)."""
     head, _, tail = TITLE.partition("{}")
     first = results.read_text().split("\n", 1)[0] if results.is_file() else ""
     if first.startswith(head) and first.endswith(tail) and first != TITLE.format(preset):

@@ -10,7 +10,7 @@ Student-t interval. The tables, claims and figures of the results page are built
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -64,11 +64,27 @@ def auc(curve: np.ndarray, total: int) -> float:
 
 @dataclass
 class Study:
-    """The finished stages of a study's runs: ``runs[agent][seed]`` = run directory."""
+    """The finished stages of a study's runs: ``runs[agent][seed]`` = run directory. Each run's files
+    are read once: :meth:`scalar` and :meth:`summary` keep what they read."""
 
     root: Path
     preset: str
     runs: dict[str, dict[int, Path]]
+    _read: dict = field(default_factory=dict, repr=False)
+
+    def scalar(self, run: Path, stage: str, name: str) -> np.ndarray:
+        """:func:`read_scalar` of ``run``, read once."""
+        key = (run, stage, name)
+        if key not in self._read:
+            self._read[key] = read_scalar(run, stage, name)
+        return self._read[key]
+
+    def summary(self, run: Path) -> dict:
+        """``run``'s ``summary.json`` (stage -> its summary), read once."""
+        key = (run, "summary.json")
+        if key not in self._read:
+            self._read[key] = json.loads((run / "summary.json").read_text())
+        return self._read[key]
 
     @classmethod
     def load(cls, root: str | Path, preset: str) -> Study:
@@ -84,7 +100,7 @@ class Study:
         """Seed -> run directory of the runs of ``agent`` whose ``stage`` finished."""
         out = {}
         for seed, path in self.runs.get(agent, {}).items():
-            if stage in json.loads((path / "summary.json").read_text()):
+            if stage in self.summary(path):
                 out[seed] = path
         return out
 
@@ -116,7 +132,7 @@ class Study:
         """The stage's frame count (from any finished run's summary)."""
         for agent in AGENT_STAGES:
             for path in self.finished(agent, stage).values():
-                return int(json.loads((path / "summary.json").read_text())[stage]["frames"])
+                return int(self.summary(path)[stage]["frames"])
         return 0
 
     def provenance(self) -> tuple[set[str], set[str]]:

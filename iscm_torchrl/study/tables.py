@@ -9,19 +9,12 @@ point [low, high]) and :func:`markdown_table`, which the benchmarks' output also
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
 from iscm_torchrl.study.rl_stats import iqm_interval
-from iscm_torchrl.study.runs import Study, auc, mean_ci, read_scalar
-from iscm_torchrl.study.variants import VARIANTS
+from iscm_torchrl.study.runs import Study, auc, mean_ci
+from iscm_torchrl.study.variants import AGENT_LABELS, CONTROL_LABEL, RANDOM_ACTIONS, VARIANTS
 
-RANDOM_ACTIONS = "uniform random actions"
-CONTROL_LABEL = "ICM on uniform random actions (the control)"
-
-# The curiosity agents' pre-training; the control's is uniform random actions (ICM's losses learn on them).
-AGENT_LABELS = {"icm": "ICM", "iscm": "ISCM", "iscm_reg": "ISCM/Reg", "icm_random": RANDOM_ACTIONS}
 EXPLORE = (("impacts", "impacts per episode"), ("cube_displacement", "cube displacement per episode (m)"),
            ("sound_fraction", "fraction of steps with sound"))
 
@@ -35,12 +28,12 @@ def variant_rows(study: Study) -> dict[str, dict[str, list[float]]]:
         metrics: dict[str, list[float]] = {k: [] for k in ("final_return", "final_success", "auc_eval",
                                                            "auc_train", "train_success")}
         for path in study.finished(agent, stage).values():
-            summary = json.loads((path / "summary.json").read_text())[stage]
+            summary = study.summary(path)[stage]
             metrics["final_return"].append(summary["final_return"])
             metrics["final_success"].append(summary["final_success"])
-            metrics["auc_eval"].append(auc(read_scalar(path, stage, "eval/return"), total))
-            metrics["auc_train"].append(auc(read_scalar(path, stage, "train/episode_reward"), total))
-            metrics["train_success"].append(float(np.mean(read_scalar(path, stage, "train/success")[:, 1])))
+            metrics["auc_eval"].append(auc(study.scalar(path, stage, "eval/return"), total))
+            metrics["auc_train"].append(auc(study.scalar(path, stage, "train/episode_reward"), total))
+            metrics["train_success"].append(float(np.mean(study.scalar(path, stage, "train/success")[:, 1])))
         if metrics["final_return"]:
             rows[variant] = metrics
     return rows
@@ -57,13 +50,13 @@ def exploration_rows(study: Study) -> dict[str, dict[str, list[float]]]:
         for name, _ in EXPLORE:
             metrics[name] = []
         for path in runs.values():
-            reward = read_scalar(path, "pretrain", "train/episode_reward")[:, 1]
+            reward = study.scalar(path, "pretrain", "train/episode_reward")[:, 1]
             metrics["episodes"].append(float(len(reward)))
             metrics["extrinsic_return"].append(float(reward.mean()))
-            success = read_scalar(path, "pretrain", "train/success")[:, 1]
+            success = study.scalar(path, "pretrain", "train/success")[:, 1]
             metrics["successes_per_100"].append(100 * float(success.mean()))
             for name, _ in EXPLORE:
-                v = read_scalar(path, "pretrain", f"explore/{name}")[:, 1]
+                v = study.scalar(path, "pretrain", f"explore/{name}")[:, 1]
                 metrics[name].append(float(v.mean()) if len(v) else float("nan"))
         rows[AGENT_LABELS[agent]] = metrics
     return rows
@@ -108,9 +101,9 @@ def diagnostic_rows(study: Study) -> tuple[list[list[str]], list[list[str]]]:
     for agent, label in AGENT_LABELS.items():
         runs = study.finished(agent, "pretrain").values()
         if runs:
-            sound = [_mean_over(read_scalar(r, "pretrain", "train/intrinsic_reward_sound")) for r in runs]
-            silent = [_mean_over(read_scalar(r, "pretrain", "train/intrinsic_reward_silent")) for r in runs]
-            sat = [_mean_over(read_scalar(r, "pretrain", "train/action_saturation")) for r in runs]
+            sound = [_mean_over(study.scalar(r, "pretrain", "train/intrinsic_reward_sound")) for r in runs]
+            silent = [_mean_over(study.scalar(r, "pretrain", "train/intrinsic_reward_silent")) for r in runs]
+            sat = [_mean_over(study.scalar(r, "pretrain", "train/action_saturation")) for r in runs]
             label = CONTROL_LABEL if label == RANDOM_ACTIONS else label  # the model's numbers, not the actions'
             pre.append([label, str(len(sound)), fmt_mean_ci(sound, 3), fmt_mean_ci(silent, 3), fmt_mean_ci(sat, 3)])
     fine = []
@@ -118,11 +111,11 @@ def diagnostic_rows(study: Study) -> tuple[list[list[str]], list[list[str]]]:
         runs = study.finished(agent, stage).values()
         if not runs:
             continue
-        q = [json.loads((r / "summary.json").read_text())[stage].get("q_value", {}) for r in runs]
+        q = [study.summary(r)[stage].get("q_value", {}) for r in runs]
         start = [qq.get("start", float("nan")) for qq in q]
         later = [qq.get("after_1000", float("nan")) for qq in q]
-        end = [c[-1, 1] if len(c) else float("nan") for c in (read_scalar(r, stage, "train/q_value") for r in runs)]
-        sat = [read_scalar(r, stage, "train/action_saturation") for r in runs]
+        end = [c[-1, 1] if len(c) else float("nan") for c in (study.scalar(r, stage, "train/q_value") for r in runs)]
+        sat = [study.scalar(r, stage, "train/action_saturation") for r in runs]
         first = [_mean_over(c, stop=c[0, 0] + 1000) if len(c) else float("nan") for c in sat]
         fine.append([variant, str(len(q)), fmt_mean_ci(start, 3), fmt_mean_ci(later, 3), fmt_mean_ci(end, 3),
                      fmt_mean_ci(first, 3), fmt_mean_ci([_mean_over(c) for c in sat], 3)])

@@ -1,4 +1,5 @@
-"""The study's variants: the paper's labels, and the trainer stages each agent runs."""
+"""The study's variants: the paper's labels, the trainer stages each agent runs, and how the tables
+and figures name and colour each agent."""
 
 from __future__ import annotations
 
@@ -26,3 +27,12 @@ AGENT_STAGES = {"ddpg": ("finetune_scratch",), "ddpg_enc": ("finetune_scratch",)
                 "iscm": ("pretrain", "finetune_full", "finetune_pr"),
                 "iscm_reg": ("pretrain", "finetune_full", "finetune_pr"),
                 "icm_random": ("pretrain", "finetune_pr")}  # the control: its policy never acted
+
+RANDOM_ACTIONS = "uniform random actions"
+CONTROL_LABEL = "ICM on uniform random actions (the control)"
+# The curiosity agents' pre-training; the control's is uniform random actions (ICM's losses learn on them).
+AGENT_LABELS = {"icm": "ICM", "iscm": "ISCM", "iscm_reg": "ISCM/Reg", "icm_random": RANDOM_ACTIONS}
+# The paper's colours: ICM orange, ISCM green, ISCM/Reg red, DDPG grey (-PR dashed in the figures); the
+# control (ICM's losses on uniform random actions) brown.
+COLOURS = {"ddpg": "0.45", "ddpg_enc": "0.7", "icm": "tab:orange", "iscm": "tab:green", "iscm_reg": "tab:red",
+           "icm_random": "tab:brown"}
