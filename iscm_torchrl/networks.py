@@ -31,11 +31,12 @@ from torch.nn import functional as F
 from torchrl.envs.utils import ExplorationType, exploration_type
 
 from iscm_torchrl.noise_schedule import parse_schedule
+from iscm_torchrl.options import ENCODER_SIZES
 
 __all__ = ["ENCODER_STRIDES", "Encoder", "Actor", "TwinCritic", "RandomShift", "AgentModules", "make_agent_modules",
            "exploration_noise", "ExplorationNoise", "SmoothingNoise", "orthogonal_init"]
 
-ENCODER_STRIDES = {"paper": (2, 1, 1, 1), "lite": (2, 2, 2, 1)}
+ENCODER_STRIDES = dict(zip(ENCODER_SIZES, ((2, 1, 1, 1), (2, 2, 2, 1)), strict=True))  # paper, lite
 TRUNK_DIM = 50
 HIDDEN = 1024
 ACTING_STD = 0.2

@@ -27,16 +27,23 @@ class HeldSeedPolicy(TensorDictModuleBase):
             TorchRL's ``RandomPolicy``).
         seed_frames: frames of held random actions.
         hold: frames each draw is held (1: a new draw every frame).
-        start: frames the stage had before this collector (a resume that does not replay).
+
+    Frames are counted by calls (one frame a call per env); :meth:`restart` sets the count where a
+    collector's first step is (a collector calls its policy once as it is built, without a step).
     """
 
-    def __init__(self, policy, action_spec, seed_frames: int, hold: int, start: int = 0):
+    def __init__(self, policy, action_spec, seed_frames: int, hold: int):
         super().__init__()
         if hold < 1 or seed_frames < 0:
             raise ValueError(f"hold ({hold}) must be >= 1 and seed_frames ({seed_frames}) >= 0")
         self.policy, self.action_spec = policy, action_spec
-        self.seed_frames, self.hold, self.frames, self.action = int(seed_frames), int(hold), int(start), None
+        self.seed_frames, self.hold = int(seed_frames), int(hold)
         self.in_keys, self.out_keys = list(policy.in_keys), ["action"]
+        self.restart(0)
+
+    def restart(self, frames: int) -> None:
+        """Count from ``frames`` (the stage's frames at the next call), with a new draw at that call."""
+        self.frames, self.action = int(frames), None
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         frames, self.frames = self.frames, self.frames + td.numel()

@@ -33,7 +33,7 @@ CASES = [
     ("train", ["resume=maybe"], "resume: Value 'maybe' is not a valid bool"),
     ("train", ["agent.alpha=abc"], "agent.alpha: Value 'abc' of type 'str' could not be converted to Float"),
     ("train", ["agent.icm_scale=null"], "agent.icm_scale is null; agent.curiosity=iscm needs it"),
-    ("train", ["preset.precision=fp16"], "preset.precision: Invalid value 'fp16', expected one of [bf16, fp32]"),
+    ("train", ["preset.precision=fp16"], "preset.precision: Invalid value 'fp16', expected one of [fp32, bf16]"),
     ("train", ["agent.objective=text"], "agent.objective: Invalid value 'text', expected one of [code, paper]"),
     ("train", ["-m", "seed=0,abc", "agent=ddpg"], "seed: Value 'abc' of type 'str' could not be converted"),
     ("train", ["threads=0"], "threads must be a whole number >= 1 or null, got 0"),

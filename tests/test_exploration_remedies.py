@@ -66,8 +66,10 @@ def test_held_seed_policy_holds_each_draw_then_hands_over():
         assert torch.all(block == block[0])
     assert len({tuple(b[0].tolist()) for b in actions[:20].split(5)}) == 4  # a new draw every 5 frames
     assert torch.all(actions[20:] == 0.5)  # the policy's from the seed frames' end
-    resumed = HeldSeedPolicy(policy, spec, seed_frames=20, hold=5, start=20)
-    assert torch.all(resumed(TensorDict({"observation": torch.zeros(3)}, []))["action"] == 0.5)
+    held.restart(18)  # a resume at frame 18: a new draw, held to the seed frames' end
+    resumed = torch.stack([held(TensorDict({"observation": torch.zeros(3)}, []))["action"] for _ in range(3)])
+    assert torch.equal(resumed[0], resumed[1]) and not torch.equal(resumed[0], actions[15])
+    assert torch.all(resumed[2] == 0.5)
 
 
 def test_actor_warmup_leaves_the_actor_unstepped_for_k_updates():

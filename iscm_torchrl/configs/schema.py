@@ -21,6 +21,7 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from iscm_torchrl import options
 from iscm_torchrl.noise_schedule import FORMS, parse_schedule
 from iscm_torchrl.scene import ALLOWED, SceneSettings
 
@@ -53,15 +54,14 @@ DISCOUNT = ("in (0, 1]", lambda v: 0.0 < v <= 1.0)
 Stage = StrEnum("Stage", "all pretrain finetune eval", module=__name__)
 Init = StrEnum("Init", "full pr", module=__name__)
 Curiosity = StrEnum("Curiosity", "iscm icm none", module=__name__)
-Objective = StrEnum("Objective", "code paper", module=__name__)
-EncoderLoss = StrEnum("EncoderLoss", "curiosity critic none", module=__name__)
-FinetuneEncoderLoss = StrEnum("FinetuneEncoderLoss", "critic none", module=__name__)
-CrossmodalMode = StrEnum("CrossmodalMode", "discriminator regressor", module=__name__)
-EncoderSize = StrEnum("EncoderSize", "paper lite", module=__name__)
-Precision = StrEnum("Precision", "bf16 fp32", module=__name__)
-RAdamStep = StrEnum("RAdamStep", "fused foreach", module=__name__)
-UpdateSteps = StrEnum("UpdateSteps", "sequential joint", module=__name__)
-CriticRegression = StrEnum("CriticRegression", "heads min", module=__name__)
+# The agent's string settings: the values iscm_torchrl.options allows (the objectives' own checks).
+Objective, EncoderLoss, FinetuneEncoderLoss, CrossmodalMode, EncoderSize, Precision, RAdamStep, UpdateSteps, \
+    CriticRegression = (StrEnum(name, " ".join(values), module=__name__) for name, values in (
+        ("Objective", options.OBJECTIVES), ("EncoderLoss", options.ENCODER_LOSSES),
+        ("FinetuneEncoderLoss", options.ENCODER_LOSSES[1:]), ("CrossmodalMode", options.CROSSMODAL_MODES),
+        ("EncoderSize", options.ENCODER_SIZES), ("Precision", options.PRECISIONS),
+        ("RAdamStep", options.RADAM_STEPS), ("UpdateSteps", options.UPDATE_STEPS),
+        ("CriticRegression", options.REGRESSIONS)))
 Acting = StrEnum("Acting", "policy random", module=__name__)
 # The scene's string settings, with the values iscm_torchrl.scene allows.
 CubeMasses, CubeLayout, IKMode, ArmSpeed, GripperMap = (

@@ -44,10 +44,10 @@ from torch import nn
 from torchrl.objectives import LossModule
 
 from iscm_torchrl.networks import orthogonal_init
+from iscm_torchrl.options import OBJECTIVES
 
-__all__ = ["ICMLoss", "OBJECTIVES"]
+__all__ = ["ICMLoss"]
 
-OBJECTIVES = ("code", "paper")
 
 
 def _mlp(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:

@@ -52,12 +52,12 @@ from torch import nn
 from torch.nn import functional as F
 
 from iscm_torchrl.networks import orthogonal_init
+from iscm_torchrl.options import CROSSMODAL_MODES
 
 from .icm import ICMLoss
 
 __all__ = ["ISCMLoss", "RandomAudioEncoder", "sound_label"]
 
-MODES = ("discriminator", "regressor")
 SILENCE_ABOVE = -0.99  # a spectrogram value above this is not silence (silence is -1)
 SOUND_MIN_VALUES = 1  # sound: more than this many values above SILENCE_ABOVE in the stack
 
@@ -129,8 +129,8 @@ class ISCMLoss(ICMLoss):
                  crossmodal_hidden: int = 128, stack: int = 3, audio_seed: int = 0):
         super().__init__(feature_dim, action_dim, hidden=hidden, objective=objective, icm_scale=icm_scale,
                          loss_scale=loss_scale, beta=beta, eps=eps)
-        if mode not in MODES:
-            raise ValueError(f"unknown ISCM mode {mode!r}; allowed: {', '.join(MODES)}")
+        if mode not in CROSSMODAL_MODES:
+            raise ValueError(f"unknown ISCM mode {mode!r}; allowed: {', '.join(CROSSMODAL_MODES)}")
         for name, value in (("alpha", alpha), ("lam", lam)):
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {value}")

@@ -39,9 +39,10 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import DDPGLoss
 from torchrl.objectives.utils import distance_loss
 
-__all__ = ["TwinQDDPGLoss", "REGRESSIONS"]
+from iscm_torchrl.options import REGRESSIONS
 
-REGRESSIONS = ("heads", "min")
+__all__ = ["TwinQDDPGLoss"]
+
 
 
 class TwinQDDPGLoss(DDPGLoss):

@@ -61,20 +61,21 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.objectives import SoftUpdate, ValueEstimators
 
+from iscm_torchrl import options
 from iscm_torchrl.networks import AgentModules, RandomShift, SmoothingNoise
+from iscm_torchrl.options import ENCODER_LOSSES, PRECISIONS, REGRESSIONS, UPDATE_STEPS
 
 from .icm import ICMLoss
 from .iscm import sound_label
 from .radam import FusedRAdam
-from .twin_q_ddpg import REGRESSIONS, TwinQDDPGLoss
+from .twin_q_ddpg import TwinQDDPGLoss
 
-__all__ = ["CuriosityDDPG", "STAGES", "ENCODER_LOSSES", "PRECISIONS", "RADAM_STEPS", "SATURATION", "UPDATE_STEPS"]
+__all__ = ["CuriosityDDPG", "STAGES", "RADAM_STEPS", "SATURATION"]
 
 STAGES = ("pretrain", "finetune")
-ENCODER_LOSSES = ("curiosity", "critic", "none")
-PRECISIONS = ("fp32", "bf16")
-RADAM_STEPS = {"fused": FusedRAdam, "foreach": functools.partial(torch.optim.RAdam, foreach=True)}
-UPDATE_STEPS = ("sequential", "joint")
+# each of options.RADAM_STEPS, its optimizer
+RADAM_STEPS = dict(zip(options.RADAM_STEPS, (FusedRAdam, functools.partial(torch.optim.RAdam, foreach=True)),
+                       strict=True))
 SATURATION = 0.95  # an action component within 0.05 of a bound counts as saturated
 
 

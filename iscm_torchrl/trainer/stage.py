@@ -210,9 +210,9 @@ def make_collector(st: Stage):
     cfg, p, frames = st.cfg, st.cfg.preset, st.counters["frames"]
     init_random, action_replay = int(p.init_random_frames), None
     acting = RandomPolicy(st.env.action_spec) if random_acting(st) else st.policy
+    held = None
     if st.pretrain and cfg.agent.seed_hold > 1 and not random_acting(st):  # the collector draws no seed frames
-        acting = HeldSeedPolicy(acting, st.env.action_spec, init_random, cfg.agent.seed_hold,
-                                start=0 if st.replay is not None else frames)
+        acting = held = HeldSeedPolicy(acting, st.env.action_spec, init_random, cfg.agent.seed_hold)
         init_random = 0
     if st.replay is not None:
         replay_eval_resets(st.eval_env, len(st.counters["evals"]), int(p.eval_episodes))
@@ -233,6 +233,8 @@ def make_collector(st: Stage):
         collector = Collector(st.env, acting, **kwargs)
     if action_replay is not None:  # the policy's frames: those after the random ones
         action_replay.start(st.replay.actions()[init_random:])
+    if held is not None:
+        held.restart(start)
     return collector
 
 
