@@ -1,9 +1,10 @@
-"""The README's newcomer commands and Python snippets run as the README writes them.
+"""The README's newcomer commands and Python snippets run as the README and its pages write them.
 
 The commands (``.venv/bin/python -m iscm_torchrl.demo ...`` / ``.listen ...``, in bash blocks and
-inline code) and the ``python`` blocks of "TorchRL env" and "Sound" are read from README.md here,
-so the tests follow the README's text. Each runs in a subprocess with the repo's virtualenv, from
-a scratch directory; the tests check the exit code, the files promised and the shapes claimed.
+inline code) and the ``python`` blocks of "TorchRL env" and "Sound" are read from README.md and the
+docs pages it links (``tests/docs_text.py``), so the tests follow their text. Each runs in a
+subprocess with the repo's virtualenv, from a scratch directory; the tests check the exit code, the
+files promised and the shapes claimed.
 """
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-REPO = Path(__file__).resolve().parents[1]
-README = (REPO / "README.md").read_text()
+from .docs_text import PAGES, README, REPO, TEXT
+
 VENV_PYTHON = REPO / ".venv" / "bin" / "python"
 PY = str(VENV_PYTHON) if VENV_PYTHON.exists() else sys.executable
 PREFIX = ".venv/bin/python -m iscm_torchrl."
@@ -31,11 +32,11 @@ def readme_commands(module: str) -> list[tuple[str, list[str]]]:
     """Every README command ``.venv/bin/python -m iscm_torchrl.<module> ...``, with the files its
     trailing comment names: lines of bash blocks (``\\`` continuations joined) and inline code."""
     found = []
-    for block in re.findall(r"^```bash\n(.*?)^```", README, re.S | re.M):
+    for block in re.findall(r"^```bash\n(.*?)^```", TEXT, re.S | re.M):
         for line in block.replace("\\\n", " ").splitlines():
             command, _, comment = line.partition("#")
             found.append((command, re.findall(r"[\w.-]+\.(?:png|wav|mp4)\b", comment)))
-    prose = re.sub(r"^```.*?^```", "", README, flags=re.S | re.M)
+    prose = re.sub(r"^```.*?^```", "", TEXT, flags=re.S | re.M)
     found += [(span, []) for span in re.findall(r"`([^`]+)`", prose)]
     out = []
     for command, files in found:
@@ -46,10 +47,10 @@ def readme_commands(module: str) -> list[tuple[str, list[str]]]:
 
 
 def python_block(heading: str) -> str:
-    """The one ``python`` block of the README section ``heading`` (up to the next heading)."""
-    start = README.index(heading + "\n")
-    following = re.search(r"^#{1,6} ", README[start + len(heading):], re.M)
-    section = README[start:start + len(heading) + (following.start() if following else len(README))]
+    """The one ``python`` block of the section ``heading`` of the README or its pages (up to the next heading)."""
+    start = TEXT.index(heading + "\n")
+    following = re.search(r"^#{1,6} ", TEXT[start + len(heading):], re.M)
+    section = TEXT[start:start + len(heading) + (following.start() if following else len(TEXT))]
     blocks = re.findall(r"^```python\n(.*?)^```", section, re.S | re.M)
     assert len(blocks) == 1, f"{heading}: {len(blocks)} python blocks"
     return blocks[0]
@@ -117,7 +118,7 @@ def test_listen_command(command, promised, tmp_path):
 
 
 def test_torchrl_env_snippet(tmp_path):
-    snippet = python_block("### TorchRL env")
+    snippet = python_block("## TorchRL env")
     claim = re.search(r"pixels \[([\d, ]+)\] (\w+)", snippet)
     shape, dtype = [int(x) for x in claim.group(1).split(",")], claim.group(2)
     # The stock-task calls the snippet's comments offer, e.g. make_env("PushCube-v1", sound=False).
@@ -148,7 +149,7 @@ print("RESULT " + json.dumps(out))
 
 
 def test_stock_task_sound_snippet(tmp_path):
-    snippet = python_block("## Sound")
+    snippet = python_block("# Sound")
     assert 'attach_contact_impulses(env, [env.unwrapped.obj], ["wood"])' in snippet
     checks = """
 import json
@@ -169,10 +170,16 @@ print("RESULT " + json.dumps(dict(shapes=shapes, wood=bool((td["material_id"] ==
 def test_the_readme_lint_command_is_ci_s_and_the_code_passes_it():
     """The README's contributing command is the one ``.ci/run`` runs, and the tree is clean under it."""
     commands = [" ".join(line.partition("#")[0].split())
-                for block in re.findall(r"^```bash\n(.*?)^```", README, re.S | re.M) for line in block.splitlines()]
+                for block in re.findall(r"^```bash\n(.*?)^```", TEXT, re.S | re.M) for line in block.splitlines()]
     lint = [c for c in commands if c.startswith(".venv/bin/ruff")]
     assert lint == [".venv/bin/ruff check ."], lint
     assert lint[0] in (REPO / ".ci" / "run").read_text()
     ruff = Path(PY).with_name("ruff")
     r = subprocess.run([str(ruff), *shlex.split(lint[0])[1:]], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout[-3000:]
+
+
+def test_the_readme_links_each_of_its_pages():
+    """The pages whose commands these tests run are the README's reference: it links every one."""
+    assert all(f"]({page})" in README for page in PAGES)
+    assert all((REPO / page).read_text().startswith("# ") for page in PAGES)

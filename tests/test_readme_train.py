@@ -1,8 +1,9 @@
-"""Every other README command (set-up, tests, trainer, sweeps, study, report, record) run as the
-README writes it.
+"""Every other command of the README and its pages (set-up, tests, trainer, sweeps, study, report,
+record) run as they write it.
 
-The commands are read from README.md (bash blocks, ``\\`` continuations joined, ``&&`` chains
-split, and inline code in the prose), so the tests follow the README's text;
+The commands are read from README.md and the docs pages it links (``tests/docs_text.py``; bash
+blocks, ``\\`` continuations joined, ``&&`` chains split, and inline code in the prose), so the tests
+follow their text;
 :func:`test_every_readme_command_has_a_test` fails on a README command that no test here or in
 ``tests/test_commands.py`` (demo, listen) runs. Each command runs in a subprocess with the repo's
 virtualenv, from a scratch directory standing for the repo root, so what it writes under ``runs/``,
@@ -35,11 +36,10 @@ import yaml
 
 from iscm_torchrl.study.variants import AGENT_STAGES
 
+from .docs_text import README, REPO, TEXT
 from .smoke_run import SMOKE, check_smoke_run
 from .smoke_run import preset as composed_preset
 
-REPO = Path(__file__).resolve().parents[1]
-README = (REPO / "README.md").read_text()
 VENV_PYTHON = REPO / ".venv" / "bin" / "python"
 PY = str(VENV_PYTHON) if VENV_PYTHON.exists() else sys.executable
 TIMEOUT = 1200
@@ -52,10 +52,10 @@ def readme_shell_commands() -> list[str]:
     (continuations joined, comments dropped, ``&&`` chains split) and inline code in the prose
     that starts with a program (``.venv/bin/python``, ``python``, ``bash``, ``pip``)."""
     found = []
-    for block in re.findall(r"^```bash\n(.*?)^```", README, re.S | re.M):
+    for block in re.findall(r"^```bash\n(.*?)^```", TEXT, re.S | re.M):
         for line in block.replace("\\\n", " ").splitlines():
             found += line.partition(" #")[0].split("&&")
-    prose = re.sub(r"^```.*?^```", "", README, flags=re.S | re.M)
+    prose = re.sub(r"^```.*?^```", "", TEXT, flags=re.S | re.M)
     found += [span for span in re.findall(r"`([^`\n]+)`", prose)
               if span.split()[0] in (".venv/bin/python", "python", "bash", "pip")]
     out = []
