@@ -9,7 +9,7 @@ Rows per agent, all from one run, interleaved so that each sees the same machine
   reference's float ``grid_sample`` augmentation, ``/ 255 - 0.5``, one RAdam per network, NCHW);
 - ``TorchRL fp32``: :class:`~iscm_torchrl.objectives.CuriosityDDPG` in fp32 (our composition:
   TensorDict losses, DDPGLoss, SoftUpdate; the uint8 shift, the folded pixel scaling,
-  channels-last convolutions, foreach RAdam), the same semantics (``tests/test_parity.py``);
+  channels-last convolutions, foreach RAdam), the same semantics (``tests/objectives/test_parity.py``);
 - ``bf16, foreach RAdam``: the cpu preset before the fused RAdam step (torch.optim.RAdam's own; left
   out where bf16 resolves to fp32, when it is the row above);
 - ``cpu preset``: the trainer's settings (``preset.precision``, bf16 autocast where the CPU has it,

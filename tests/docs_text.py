@@ -1,5 +1,5 @@
 """The README and the pages under docs/ that it links as its reference: the text whose commands and
-snippets the command tests run (``tests/test_commands.py``, ``tests/test_readme_train.py``)."""
+snippets the command tests run (``tests/commands/test_commands.py``, ``tests/commands/test_readme_train.py``)."""
 
 from pathlib import Path
 

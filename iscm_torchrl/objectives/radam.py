@@ -14,7 +14,7 @@ where ``bc1 = 1 - beta1^t``, ``bc2 = 1 - beta2^t`` and ``r_t`` is RAdam's rectif
 So those steps call ``torch._fused_adam_`` (the kernel behind ``Adam(fused=True)``) with ``lr'``
 and ``eps'``, and the first steps (momentum SGD in RAdam) call torch's own RAdam function. The
 moments, step counts and state dict are torch.optim.RAdam's: a checkpoint of either loads in the
-other. The two agree to float rounding (tests/test_radam.py). The fused path is for weights on the
+other. The two agree to float rounding (tests/objectives/test_radam.py). The fused path is for weights on the
 CPU; elsewhere (and in the other cases :class:`FusedRAdam` lists) a group takes torch's own step.
 ``torch._fused_adam_`` (CPU since torch 2.4) and ``RAdam._init_group`` are torch internals.
 """

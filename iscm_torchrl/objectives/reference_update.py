@@ -1,4 +1,4 @@
-"""The paper code's agent update in plain PyTorch: the oracle that tests/test_parity.py and
+"""The paper code's agent update in plain PyTorch: the oracle that tests/objectives/test_parity.py and
 benchmarks/update.py compare :class:`~iscm_torchrl.objectives.CuriosityDDPG` with (not used in training).
 
 Written from the semantics of xf-zhao/ISCM at cc40d77 (``agent/icm.py`` ``ICMAgent.update``,

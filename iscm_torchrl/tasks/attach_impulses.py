@@ -23,7 +23,7 @@ and a restitution, to ``gym.make``::
                                    default_materials_config=dict(restitution=0.5)))  # bodies without their own
 
 and a drop gives ``m * sqrt(2 g h) * (1 + e)``, ``e`` the average of the two bodies' restitutions
-(``tests/test_contact_impulses.py`` checks both cases).
+(``tests/tasks/test_contact_impulses.py`` checks both cases).
 """
 
 from __future__ import annotations

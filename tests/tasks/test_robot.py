@@ -9,8 +9,7 @@ import torch
 from iscm_torchrl.tasks.push_out import CUBE_SIZE, ROBOT_BASE_X
 from iscm_torchrl.tasks.robots.open_manipulator_p import urdf as om_urdf
 from iscm_torchrl.tasks.robots.open_manipulator_p.open_manipulator_p import OpenManipulatorP
-
-from .conftest import ALL_TASKS, make
+from tests.conftest import ALL_TASKS, make
 
 
 def test_committed_urdf_matches_generator():

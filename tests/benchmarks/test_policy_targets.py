@@ -10,7 +10,7 @@ import torch
 
 from iscm_torchrl.networks import make_agent_modules
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_a_policy_at_a_corner_targets_the_corner(tmp_path):

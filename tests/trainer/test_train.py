@@ -1,5 +1,5 @@
 """The trainer end to end: smoke runs of the agents, multi-worker collection, resume before a checkpoint,
-bad input, configs, the update's settings (exact resume: tests/test_resume_exact.py)."""
+bad input, configs, the update's settings (exact resume: tests/trainer/test_resume_exact.py)."""
 
 import json
 import os
@@ -10,8 +10,7 @@ import pytest
 from hydra import compose, initialize_config_module
 
 from iscm_torchrl.trainer.runner import stages_for
-
-from .smoke_run import check_smoke_run, read_csv
+from tests.smoke_run import check_smoke_run, read_csv
 
 PY = sys.executable
 
@@ -21,7 +20,7 @@ def train(*args, cwd=None, timeout=600, env=None):
                           text=True, timeout=timeout, cwd=cwd, env=env)
 
 
-# ICM, ISCM and DDPG at the smoke preset: the README's sweep commands (tests/test_readme_train.py: the
+# ICM, ISCM and DDPG at the smoke preset: the README's sweep commands (tests/commands/test_readme_train.py: the
 # basic launcher's, ICM and ISCM; the local Slurm check's, DDPG) run them and check them with the same
 # check_smoke_run.
 @pytest.mark.parametrize("agent", ["iscm_reg", "icm_random", "ddpg_enc"])
@@ -144,8 +143,7 @@ def test_update_settings_reach_the_update():
 
     from iscm_torchrl.networks import make_agent_modules
     from iscm_torchrl.trainer.build import build_updater
-
-    from .test_objectives import A, pixel_batch
+    from tests.objectives.test_objectives import A, pixel_batch
 
     logs = {}
     for setting in ("reference", "preset.smoothing_std=0", "preset.update_steps=joint", "preset.critic_regression=min"):

@@ -6,7 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_random_actions_benchmark_prints_impacts_and_speeds_within_the_limits():
@@ -20,7 +20,7 @@ def test_random_actions_benchmark_prints_impacts_and_speeds_within_the_limits():
     top_tool, top_joint = float(cells[-2]), float(cells[-1])
     assert impacts >= 0 and re.fullmatch(r"-?\d+\.\d\d \[.*\]", cells[4])
     # The default scene's URDF speeds (6.5 rad/s) bound the joints (PhysX lets a contact push one up
-    # to 15% past); the tool stays under 0.87 m times that (tests/test_robot.py).
+    # to 15% past); the tool stays under 0.87 m times that (tests/tasks/test_robot.py).
     assert 0.5 < top_tool < 0.87 * 6.5 and 1.0 < top_joint < 6.5 * 1.15
 
 

@@ -5,7 +5,7 @@ rings each mode at 0.2 * J / r full scale times the mode's gain, from the start 
 10 ms window, in sine phase, decaying at d = pi * f * eta; sliding adds 1-4 kHz noise of
 2e-3 * scrape / r; the microphone floor is -60 dBFS; the spectrogram maps a 60 dB range starting
 12 dB above the floor's expected bin power (n_fft 62, hop 25, Hann) to [-1, 1]; a sound event is
-a 5 ms frame 10 dB above the floor. The tests in tests/test_audio.py check shapes and ratios;
+a 5 ms frame 10 dB above the floor. The tests in tests/transforms/test_audio.py check shapes and ratios;
 these check the levels, rates and edges themselves, by hand-computed values or by fits (numpy),
 at tolerances far tighter than the constants' plausible mistakes (a gain 4x off, a decay 1.4x
 off, a margin 3 dB off).

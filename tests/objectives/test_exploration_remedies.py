@@ -18,8 +18,8 @@ from iscm_torchrl.networks import ExplorationNoise
 from iscm_torchrl.noise_schedule import parse_schedule
 from iscm_torchrl.seed_actions import HeldSeedPolicy
 from iscm_torchrl.trainer import run
-from tests.test_objectives import A, _params, agent, pixel_batch
-from tests.test_random_acting import RecordActions
+from tests.objectives.test_objectives import A, _params, agent, pixel_batch
+from tests.trainer.test_random_acting import RecordActions
 
 
 def test_schedules_are_drqv2s_constant_and_linear_forms():

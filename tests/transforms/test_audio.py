@@ -13,8 +13,7 @@ from iscm_torchrl.materials import get_material, material_id
 from iscm_torchrl.scene import SceneSettings
 from iscm_torchrl.transforms import ImpactAudio, SoundEvent, Spectrogram, sound_transforms
 from iscm_torchrl.transforms.impact_audio import dbfs_to_amplitude
-
-from .toy_impulse_env import ImpulseToyEnv, make_toy_with_sound
+from tests.toy_impulse_env import ImpulseToyEnv, make_toy_with_sound
 
 SR, T, S = 16000, 800, 5
 W = T // S  # samples per substep window

@@ -1,4 +1,4 @@
-"""EpisodeStats: per-episode impacts, cube displacement and sound fraction across batches."""
+"""EpisodeStats: per-episode impacts, cube displacement, sound fraction and tool height across batches."""
 
 import torch
 from tensordict import TensorDict
@@ -41,3 +41,14 @@ def test_statistics_of_episodes_that_end_inside_and_across_batches():
 def test_no_impulse_keys_no_statistics():
     td = TensorDict({"next": {"done": torch.ones(1, 2, 1, dtype=torch.bool)}}, batch_size=[1, 2])
     assert EpisodeStats().update(td) == {}
+
+
+def test_tool_height_is_the_mean_over_the_episodes_steps_across_batches():
+    n, t, c, s = 1, 3, 2, 3
+    done = torch.tensor([[False, False, True]])
+    batch = _batch(torch.zeros(n, t, c, s), torch.zeros(n, t, dtype=torch.bool), done, torch.zeros(n, t, c))
+    batch["next", "tcp_height"] = torch.tensor([[0.10, 0.04, 0.07]])
+    stats = EpisodeStats()
+    assert stats.update(batch)["tool_height"] == [torch.tensor([0.10, 0.04, 0.07]).double().mean().item()]
+    batch["next", "tcp_height"] = torch.tensor([[0.02, 0.02, 0.08]])
+    assert abs(stats.update(batch)["tool_height"][0] - 0.04) < 1e-9  # a new episode: its own steps only

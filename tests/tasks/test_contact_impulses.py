@@ -10,8 +10,7 @@ from mani_skill.utils.structs import Pose
 from iscm_torchrl.materials import get_material
 from iscm_torchrl.tasks import CUBE_SIZE, PARTNER_CUBE, PARTNER_ROBOT, PARTNER_TABLE
 from iscm_torchrl.tasks.scripted import scripted_push_actions
-
-from .conftest import PARK, SINGLE_TASKS, make
+from tests.conftest import PARK, SINGLE_TASKS, make
 
 G = 9.81
 

@@ -8,8 +8,7 @@ from mani_skill.utils.structs import Pose
 from iscm_torchrl.materials import get_material
 from iscm_torchrl.tasks import CIRCLE_RADIUS, CUBE_SIZE
 from iscm_torchrl.tasks.scripted import scripted_push_actions
-
-from .conftest import PARK, SINGLE_TASKS, make
+from tests.conftest import PARK, SINGLE_TASKS, make
 
 
 def _cube_xy(env):

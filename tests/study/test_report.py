@@ -15,7 +15,7 @@ from iscm_torchrl.study.report import make_report
 from iscm_torchrl.study.runs import Study, auc, binned, mean_ci
 from iscm_torchrl.study.tables import diagnostic_rows
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_mean_ci_is_the_student_t_interval():

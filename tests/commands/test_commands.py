@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-from .docs_text import PAGES, README, REPO, TEXT
+from tests.docs_text import PAGES, README, REPO, TEXT
 
 VENV_PYTHON = REPO / ".venv" / "bin" / "python"
 PY = str(VENV_PYTHON) if VENV_PYTHON.exists() else sys.executable

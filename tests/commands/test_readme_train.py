@@ -5,7 +5,7 @@ The commands are read from README.md and the docs pages it links (``tests/docs_t
 blocks, ``\\`` continuations joined, ``&&`` chains split, and inline code in the prose), so the tests
 follow their text;
 :func:`test_every_readme_command_has_a_test` fails on a README command that no test here or in
-``tests/test_commands.py`` (demo, listen) runs. Each command runs in a subprocess with the repo's
+``tests/commands/test_commands.py`` (demo, listen) runs. Each command runs in a subprocess with the repo's
 virtualenv, from a scratch directory standing for the repo root, so what it writes under ``runs/``,
 ``results/`` and ``docs/`` lands there and never in the repository. The settings are the smallest
 that still exercise a command: ``preset=smoke`` in place of the README's preset, one or two values
@@ -35,10 +35,9 @@ import pytest
 import yaml
 
 from iscm_torchrl.study.variants import AGENT_STAGES
-
-from .docs_text import README, REPO, TEXT
-from .smoke_run import SMOKE, check_smoke_run
-from .smoke_run import preset as composed_preset
+from tests.docs_text import README, REPO, TEXT
+from tests.smoke_run import SMOKE, check_smoke_run
+from tests.smoke_run import preset as composed_preset
 
 VENV_PYTHON = REPO / ".venv" / "bin" / "python"
 PY = str(VENV_PYTHON) if VENV_PYTHON.exists() else sys.executable
@@ -187,7 +186,7 @@ def test_pytest_command_collects_the_tests():
     r = run(command, REPO, "--collect-only", "-p", "no:cacheprovider")
     collected = re.search(r"^(\d+) tests collected", r.stdout, re.M)
     assert collected, r.stdout[-2000:]
-    assert "tests/test_readme_train.py::test_pytest_command_collects_the_tests" in r.stdout
+    assert "tests/commands/test_readme_train.py::test_pytest_command_collects_the_tests" in r.stdout
     said = re.search(r"(\d+) tests, every agent's smoke run", README)
     assert said and said.group(1) == collected.group(1), "the README's test count is not the suite's"
 
