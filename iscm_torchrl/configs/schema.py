@@ -9,6 +9,8 @@ runs, in hydra's words. A field made with :func:`ranged` also says the range its
 :func:`iscm_torchrl.trainer.config_check.check_ranges` applies; what a schema cannot say (files that
 exist, CUDA, how values fit together) is checked by hand there.
 
+What a run's config written before a key existed ran with is :mod:`iscm_torchrl.configs.upgrade`'s.
+
 Each primary YAML file names its schema first in its defaults list (``- train_schema``); the
 enums are ``StrEnum`` s, so a composed value compares and prints as its string.
 """
@@ -121,10 +123,8 @@ class AgentConfig:
     alpha: Optional[float] = ranged(None, *UNIT)
     lam: Optional[float] = ranged(None, *UNIT)
     batch_mean_crossmodal: Optional[bool] = None
-    # configs written before 2026-12-21: the policy acts
     acting: Acting = Acting.policy
-    # pre-training's exploration remedies (issue 57); each default is the reference's agent, and
-    # configs written before 2026-12-25 have none of them
+    # pre-training's exploration remedies (issue 57); each default is the reference's agent
     actor_warmup: int = ranged(0, *WHOLE)
     pre_tanh_weight: float = ranged(0.0, ">= 0", lambda v: v >= 0)
     stddev_schedule: str = ranged("0.2", FORMS, _is_schedule)
@@ -156,11 +156,10 @@ class PresetConfig:
     checkpoint_every: int = ranged(MISSING, *POSITIVE_WHOLE)
     precision: Precision = MISSING
     radam: RAdamStep = MISSING
-    # defaults: configs written before 2026-12-21 have none of these
     update_steps: UpdateSteps = UpdateSteps.sequential
     critic_regression: CriticRegression = CriticRegression.heads
     compile_frozen_encoder: bool = False
-    # the fine-tunings stage=all runs after pre-training (configs before 2026-12-21: both)
+    # the fine-tunings stage=all runs after pre-training
     finetune_inits: list[Init] = field(default_factory=lambda: [Init.full, Init.pr])
 
 

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from iscm_torchrl.configs.upgrade import upgrade
 from iscm_torchrl.trainer import checkpoint
 from iscm_torchrl.trainer.config_check import ConfigError
 
@@ -49,7 +50,7 @@ def pretrained_models(run: Path, env):
     from iscm_torchrl.objectives import CuriosityDDPG
     from iscm_torchrl.trainer.build import build_curiosity
 
-    cfg = OmegaConf.load(run / "config.yaml")
+    cfg = upgrade(OmegaConf.load(run / "config.yaml"))
     action_dim = env.action_spec.shape[-1]
     modules = make_agent_modules(action_dim, cfg.preset.encoder, in_channels=env.observation_spec["pixels"].shape[-3],
                                  hidden=cfg.preset.hidden)
@@ -127,7 +128,7 @@ def probe(run: Path, episodes: int, seed: int) -> list[dict[str, float]]:
     """One row a behaviour of :data:`BEHAVIOURS` (see the module docstring)."""
     from iscm_torchrl.trainer.build import build_env
 
-    cfg = OmegaConf.load(run / "config.yaml")
+    cfg = upgrade(OmegaConf.load(run / "config.yaml"))
     env = build_env(cfg, cfg.task, sound=True, seed=seed)
     updater = pretrained_models(run, env)
     updater.generator.manual_seed(seed)

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from iscm_torchrl.configs.upgrade import upgrade
 from iscm_torchrl.trainer.build import env_kwargs, load_acting_policy, task_config
 from iscm_torchrl.trainer.config_check import ConfigError, check_output_file
 from iscm_torchrl.trainer.stage import STAGE_NAMES
@@ -117,7 +118,7 @@ def record(run: Path, stage: str, task: DictConfig | None, seed: int, episodes: 
     from iscm_torchrl.envs import make_env
     from iscm_torchrl.transforms import ImpactAudio
 
-    run_cfg = OmegaConf.load(run / "config.yaml")
+    run_cfg = upgrade(OmegaConf.load(run / "config.yaml"))
     task = task_config(run_cfg.finetune_task) if task is None else task
     env = make_env(task.env_id, sound=True, seed=seed, render_mode="rgb_array", **env_kwargs(run_cfg, task))
     policy = load_acting_policy(policy_checkpoint(run, stage), run_cfg.preset, env)

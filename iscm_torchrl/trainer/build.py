@@ -10,6 +10,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from iscm_torchrl.configs.schema import TaskConfig
+from iscm_torchrl.configs.upgrade import upgrade
 from iscm_torchrl.scene import SceneSettings
 from iscm_torchrl.trainer import checkpoint
 from iscm_torchrl.trainer.config_check import CONFIG_DIR
@@ -21,13 +22,9 @@ def task_config(name: str) -> DictConfig:
 
 
 def scene_kwargs(cfg: DictConfig) -> dict:
-    """``gym.make``'s scene keyword arguments of a run's config (its ``scene`` node). A config written
-    before 2026-12-25 has none: it ran on round 3's env (``configs/scene/round3.yaml``), with its
-    task's ``cube_masses``."""
-    scene = cfg.get("scene")
-    if scene is None:
-        scene = OmegaConf.load(CONFIG_DIR / "scene" / "round3.yaml")
-        scene.cube_masses = (cfg.get("task") or {}).get("cube_masses", scene.cube_masses)
+    """``gym.make``'s scene keyword arguments of a run's config (its ``scene`` node; an older config's
+    scene: :func:`~iscm_torchrl.configs.upgrade.upgrade`)."""
+    scene = cfg.get("scene") or upgrade(cfg).scene
     return SceneSettings(**OmegaConf.to_container(scene, resolve=True, enum_to_str=True)).kwargs()
 
 

@@ -106,3 +106,22 @@ def test_the_scene_node_is_the_scene_dataclass_and_reaches_the_env_kwargs():
     assert scene_kwargs(legacy) == round3
     old = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "scene"])  # a config written before the node
     assert scene_kwargs(old) == round3
+
+
+def test_an_old_run_config_is_upgraded_to_what_it_ran_with():
+    """A config written before the keys of ``ADDED`` (and before the scene node) gets the values such
+    runs ran with: the reference's update and remedies off, round 3's scene with its task's masses."""
+    from omegaconf import OmegaConf
+
+    from iscm_torchrl.configs.upgrade import ADDED, SCENE_BEFORE, upgrade
+    from iscm_torchrl.trainer.build import scene_kwargs
+
+    old = OmegaConf.create({"task": {"name": "push_out_three", "cube_masses": "real"},
+                            "agent": {"name": "iscm", "curiosity": "iscm"}, "preset": {"name": "cpu"}})
+    new = upgrade(old)
+    assert all(OmegaConf.select(new, key) == value for key, (_, value) in ADDED.items())
+    assert new.scene == OmegaConf.merge(OmegaConf.load(SCENE_BEFORE),
+                                        {"cube_masses": "real"})
+    assert scene_kwargs(old) == scene_kwargs(new) and "scene" not in old  # the input is left as it was
+    today = upgrade(new)
+    assert today == new  # a config with every key is unchanged
