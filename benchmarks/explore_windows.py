@@ -1,21 +1,25 @@
 """Issue 57's tables and figure (docs/results_notes.md, "Pre-training that explores"), from the runs' CSV logs.
 
-Usage: ``python benchmarks/explore_windows.py ROOT [--live LIVE] [--figure PNG]``. ``ROOT`` holds the
-exports (``results/explore``): ``<icm|iscm>/seed<k>`` (the 50,000-frame runs) and
+Usage: ``python benchmarks/explore_windows.py ROOT [--live LIVE] [--figure PNG] [--snapshot-reference]``.
+``ROOT`` holds the exports (``results/explore``): ``<icm|iscm>/seed<k>`` (the 50,000-frame runs) and
 ``remedies/<row>/seed<k>`` (the 8,000-frame remedy runs); ``LIVE`` (``runs/explore``) the run
 directories of the same layout, read where a run has no export yet (a run still going).
+``--snapshot-reference`` first copies the ISCM runs' logs up to 8,000 frames (from ``LIVE`` where they
+are still going) to ``ROOT/remedies/reference/seed<k>``, the remedy table's reference rows, once a
+run has passed 8,000 frames.
 
 Prints, as markdown:
 
 1. **uniform random actions**: impacts an episode over the episodes that end within the seed frames
-   (frames <= 4,000, a new uniform action every frame) of the 50,000-frame runs, pooled, with a t interval;
+   (frames <= 4,000, a new uniform action every frame) of the 50,000-frame runs, pooled, with a t interval
+   (the ISCM runs' from their 8,000-frame snapshot);
 2. **windows**: per agent and seed, per 5,000-frame window, impacts an episode, successes per 100
    episodes, sound fraction, saturated fraction and the tool's mean height (m); and the frame from which
    the saturated fraction stays below 0.5 to the run's last log, after having been above 0.9 (the
    actor leaving its bounds), if it does;
 3. **remedies**: per row and seed, over frames 4,000-8,000: impacts an episode, saturated fraction,
    mean Q, tool height, and the mean intrinsic reward of samples with and without sound; ``reference``
-   is the 50,000-frame ISCM runs' first 8,000 frames.
+   is the 50,000-frame ISCM runs' first 8,000 frames (their snapshot).
 
 ``--figure`` draws the windows' impacts, saturated fraction and tool height per seed, with the
 uniform random actions' impacts as a line.
@@ -72,8 +76,9 @@ def leaves_bounds(saturation: np.ndarray) -> int | None:
 
 
 def random_row(root: Path, live: Path | None) -> tuple[list[float], str]:
-    """Impacts an episode of the seed frames' episodes, pooled over the 50,000-frame runs."""
-    values = [v for agent in AGENTS for run in runs_of(root, live, agent).values()
+    """Impacts an episode of the seed frames' episodes, pooled over the 50,000-frame runs (the ISCM
+    runs' from their snapshot in ``remedies/reference``)."""
+    values = [v for sub in ("icm", "remedies/reference") for run in runs_of(root, live, sub).values()
               for v in between(logs(run, "explore/impacts"), 0, SEED_FRAMES)]
     m, half = mean_ci(values)
     return values, f"{m:.2f} ± {half:.2f} ({len(values)} episodes)"
@@ -106,7 +111,7 @@ def window_rows(root: Path, live: Path | None) -> tuple[list[list[str]], dict]:
 def remedy_rows(root: Path, live: Path | None) -> list[list[str]]:
     rows = []
     for row in ROWS:
-        runs = runs_of(root, live, "iscm" if row == "reference" else f"remedies/{row}")
+        runs = runs_of(root, live, f"remedies/{row}")
         for seed, run in runs.items():
             updates = logs(run, "train/action_saturation")
             if not len(updates) or updates[-1, 0] < REMEDY[1]:  # not yet at 8,000 frames
@@ -117,6 +122,20 @@ def remedy_rows(root: Path, live: Path | None) -> list[list[str]]:
                              ("explore/tool_height", 3), ("train/intrinsic_reward_sound", 4),
                              ("train/intrinsic_reward_silent", 4)))])
     return rows
+
+
+def snapshot_reference(root: Path, live: Path | None) -> None:
+    """Copy each ISCM run's pre-training logs, the lines up to 8,000 frames, to ``remedies/reference``
+    (only runs that have passed 8,000 frames)."""
+    for seed, run in runs_of(root, live, "iscm").items():
+        scalars = run / "logs" / "pretrain" / "scalars"
+        if logs(run, "train/action_saturation")[-1:, 0].tolist() < [REMEDY[1]]:
+            continue
+        out = root / "remedies" / "reference" / f"seed{seed}" / "logs" / "pretrain" / "scalars"
+        for f in scalars.rglob("*.csv"):
+            lines = [ln for ln in f.read_text().splitlines() if ln and float(ln.split(",")[0]) <= REMEDY[1]]
+            (out / f.relative_to(scalars)).parent.mkdir(parents=True, exist_ok=True)
+            (out / f.relative_to(scalars)).write_text("".join(ln + "\n" for ln in lines))
 
 
 def figure(curves: dict, random_impacts: float, path: Path) -> None:
@@ -146,7 +165,10 @@ def main() -> None:
     parser.add_argument("root", type=Path)
     parser.add_argument("--live", type=Path, default=None)
     parser.add_argument("--figure", type=Path, default=None)
+    parser.add_argument("--snapshot-reference", action="store_true")
     args = parser.parse_args()
+    if args.snapshot_reference:
+        snapshot_reference(args.root, args.live)
     values, text = random_row(args.root, args.live)
     print(f"Uniform random actions (the seed frames' episodes): impacts an episode {text}\n")
     rows, curves = window_rows(args.root, args.live)
