@@ -1,4 +1,4 @@
-"""Issue 57's tables and figure (docs/results_notes.md, "Pre-training that explores"), from the runs' CSV logs.
+"""Issue 57's tables and figure (docs/results_notes.md, "Exploring in pre-training"), from the runs' CSV logs.
 
 Usage: ``python benchmarks/explore_windows.py ROOT [--live LIVE] [--figure PNG] [--snapshot-reference]``.
 ``ROOT`` holds the exports (``results/explore``): ``<icm|iscm>/seed<k>`` (the 50,000-frame runs) and

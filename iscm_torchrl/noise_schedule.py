@@ -12,17 +12,33 @@ configs' checks parse a schedule without importing torch.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
+from dataclasses import dataclass
 
-__all__ = ["FORMS", "parse_schedule"]
+__all__ = ["FORMS", "Schedule", "parse_schedule"]
 
 FORMS = "a number >= 0 (e.g. 0.2) or linear(init, final, duration): stds >= 0, duration > 0 frames"
 _NUMBER = r"\s*([-+0-9.eE]+)\s*"
 _LINEAR = re.compile(rf"linear\({_NUMBER},{_NUMBER},{_NUMBER}\)")
 
 
-def parse_schedule(text: str) -> Callable[[int], float]:
-    """The schedule ``text`` as a function of frames -> std; ValueError naming ``text`` and the
+@dataclass(frozen=True)
+class Schedule:
+    """A std as a function of frames: ``init`` to ``final`` linearly over ``duration`` frames, then
+    ``final``; ``duration=None``: ``init`` always. A plain object: it pickles (a collector's workers)."""
+
+    init: float
+    final: float
+    duration: float | None = None
+
+    def __call__(self, frames: int) -> float:
+        if self.duration is None:
+            return self.init
+        mix = min(max(frames / self.duration, 0.0), 1.0)
+        return (1.0 - mix) * self.init + mix * self.final
+
+
+def parse_schedule(text: str) -> Schedule:
+    """The schedule ``text`` as a :class:`Schedule` (frames -> std); ValueError naming ``text`` and the
     allowed forms if it is neither form or has a negative std or a duration <= 0."""
     text = str(text).strip()
     try:
@@ -35,7 +51,7 @@ def parse_schedule(text: str) -> Callable[[int], float]:
             init = None
         if init is None or min(init, final) < 0 or not duration > 0:
             raise ValueError(f"{text!r} is not a noise schedule; allowed: {FORMS}") from None
-        return lambda frames: (1.0 - (mix := min(max(frames / duration, 0.0), 1.0))) * init + mix * final
+        return Schedule(init, final, duration)
     if not std >= 0:
         raise ValueError(f"{text!r} is not a noise schedule; allowed: {FORMS}")
-    return lambda frames: std
+    return Schedule(std, std)

@@ -83,7 +83,7 @@ def test_task_calibration_table_is_the_committed_runs_and_the_script_runs():
 
 def test_explore_windows_remedy_rows_are_the_notes_rows():
     """benchmarks/explore_windows.py on the committed exports prints the remedy table and the uniform
-    random actions' figure that docs/results_notes.md's section on pre-training that explores holds."""
+    random actions' figure that docs/results_notes.md's section on exploring in pre-training holds."""
     notes = (ROOT / "docs" / "results_notes.md").read_text()
     r = subprocess.run([sys.executable, "benchmarks/explore_windows.py", "results/explore"], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)

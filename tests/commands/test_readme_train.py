@@ -319,7 +319,7 @@ def test_report_command(study_root):
     docs/figures/, in the scratch root, from the study's results/."""
     root, _ = study_root
     (command,) = [c for c in REPORT if "page=" not in c]
-    assert "docs/results.md and docs/figures/" in README[README.index(command):].splitlines()[0]
+    assert "docs/results.md and docs/figures/" in TEXT[TEXT.index(command):].splitlines()[0]
     r = run(edit(command, preset="smoke"), root)
     assert "wrote docs/results.md" in r.stdout
     text = (root / "docs/results.md").read_text()

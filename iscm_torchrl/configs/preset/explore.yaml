@@ -1,4 +1,4 @@
-# Issue 57's pre-training runs (docs/results_notes.md, "Pre-training that explores"):
+# Issue 57's pre-training runs (docs/results_notes.md, "Exploring in pre-training"):
 # python -m iscm_torchrl.train stage=pretrain preset=explore agent=iscm seed=0. The study's networks,
 # update and 4,000 seed frames, pre-training 50,000 frames into a buffer that holds them all, one
 # evaluation every 5,000 frames (the windows of the exploration table). bf16 where the CPU has it
