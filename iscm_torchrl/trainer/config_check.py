@@ -222,8 +222,8 @@ def check_config(cfg: DictConfig) -> None:
     if cfg.agent.acting == "random" and cfg.stage == "all" and "pr" not in inits:
         raise ConfigError(f"agent={cfg.agent.name} acts at random in pre-training and fine-tunes its encoder alone: "
                           f"preset.finetune_inits must list pr, got {inits!r}")
-    std_at = parse_schedule(cfg.agent.stddev_schedule)
-    if workers > 0 and (std_at(0) != std_at(cfg.preset.pretrain_frames) or cfg.agent.seed_hold > 1):
+    schedule = parse_schedule(cfg.agent.stddev_schedule)
+    if workers > 0 and (schedule.init != schedule.final or cfg.agent.seed_hold > 1):
         raise ConfigError(f"agent.stddev_schedule={cfg.agent.stddev_schedule} and agent.seed_hold="
                           f"{cfg.agent.seed_hold} follow the stage's frames, which the collector's worker copies "
                           "do not see: use collector.workers=0, or a constant std and seed_hold=1")
