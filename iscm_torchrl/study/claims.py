@@ -19,6 +19,7 @@ from iscm_torchrl.study.tables import fmt_interval
 from iscm_torchrl.study.variants import RANDOM_ACTIONS
 
 CLAIM_PREFIXES = ("Fig.", "Sec.", "Control:")  # how a claims table's rows begin
+CLAIMS_HEADING = "The paper's claims at this scale"  # the claims section's heading on every round's page
 
 
 def compare(a: list[float], b: list[float]) -> tuple[float, float]:
@@ -136,7 +137,7 @@ def page_sections(page: Path) -> list[str]:
 def previous_verdicts(page: Path) -> dict[str, str]:
     """An earlier round's verdict for each claim, by the claim's text: the ``verdict`` column of the
     claims table in its page's own claims section (not the tables of the rounds it quotes)."""
-    section = next((s for s in page_sections(page) if s.startswith("The paper's claims")), "")
+    section = next((s for s in page_sections(page) if s.splitlines()[0] == CLAIMS_HEADING), "")
     rows = [ln.strip("|").split(" | ") for ln in section.splitlines() if ln.startswith("| ")]
     if not rows or rows[0][0].strip() != "claim":
         return {}

@@ -37,7 +37,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from iscm_torchrl.study.claims import claims, page_sections, previous_verdicts, verdict_changed
+from iscm_torchrl.study.claims import CLAIMS_HEADING, claims, page_sections, previous_verdicts, verdict_changed
 from iscm_torchrl.study.figures import figure_aggregate, figure_curves, figure_pretrain
 from iscm_torchrl.study.runs import Study
 from iscm_torchrl.study.tables import (
@@ -52,6 +52,11 @@ from iscm_torchrl.study.tables import (
 from iscm_torchrl.study.variants import AGENT_LABELS, AGENT_STAGES, VARIANTS, study_variants
 from iscm_torchrl.trainer.config_check import CONFIG_DIR, ConfigError, check_output_file, check_writable_dir
 
+FINETUNE_HEADING = "Fine-tuning (task `push_out_ceramic`, sound off, encoder frozen)"
+PRETRAIN_HEADING = "Pre-training exploration (task `push_out_three`, with sound; extrinsic reward never used)"
+# The sections a later round's page quotes from this one, by their whole heading (a notes section whose
+# name merely begins the same way is not one of them).
+QUOTED = (FINETUNE_HEADING, PRETRAIN_HEADING, CLAIMS_HEADING)
 FIG3 = ("DDPG", "DDPG-Enc", "ICM", "ICM-PR", "ISCM", "ISCM-PR", "ICM-Random-PR")
 FIG4 = ("ISCM", "ISCM-PR", "ISCM/Reg", "ISCM/Reg-PR")
 # The page's figures in its order: file name -> its drawing on (study, path, bins), False where nothing
@@ -101,7 +106,7 @@ def previous_sections(previous: Round) -> list[str]:
     page = REPO / previous.page
     if not page.exists():
         return [f"({previous.page} is missing)"]
-    keep = [sec for sec in page_sections(page) if sec.startswith(("Fine-tuning", "Pre-training", "The paper's claims"))]
+    keep = [sec for sec in page_sections(page) if sec.splitlines()[0] in QUOTED]
     return [line for sec in keep for line in ("### " + sec.strip()).splitlines() + [""]]
 
 
@@ -149,7 +154,7 @@ def _heading(study: Study, command: str) -> list[str]:
 
 def _finetune_section(variants: dict) -> list[str]:
     """The fine-tuning tables: mean ± CI, then IQM, of each variant's statistics."""
-    lines = ["## Fine-tuning (task `push_out_ceramic`, sound off, encoder frozen)", "",
+    lines = [f"## {FINETUNE_HEADING}", "",
              "Mean ± 95% confidence interval over seeds (no interval with one seed). *Final*: the last "
              "evaluation (deterministic policy); *AUC*: the area under the return curve divided by the "
              "frames (the curve's mean height; eval: the evaluations, train: the training episodes); "
@@ -169,7 +174,7 @@ def _finetune_section(variants: dict) -> list[str]:
 
 def _exploration_section(explore: dict) -> list[str]:
     """The pre-training exploration tables: mean ± CI, then IQM, of each curiosity agent's statistics."""
-    lines = ["", "## Pre-training exploration (task `push_out_three`, with sound; extrinsic reward never used)", "",
+    lines = ["", f"## {PRETRAIN_HEADING}", "",
              "Per seed the mean over its pre-training episodes, then mean ± 95% CI over seeds. *Impacts*: "
              "(step, cube) pairs with an impact; *displacement*: summed xy distance of the cubes from their "
              "start at the episode's end (m); *sound*: fraction of steps with a sound event.", ""]
@@ -189,7 +194,7 @@ def _exploration_section(explore: dict) -> list[str]:
 
 def _claims_section(variants: dict, explore: dict, previous: Round) -> list[str]:
     """The claims table: each claim's numbers and verdict beside the previous round's."""
-    lines = ["", "## The paper's claims at this scale", "",
+    lines = ["", f"## {CLAIMS_HEADING}", "",
              "Each claim, the difference it rests on (mean ± half-width of the 95% Welch interval), the "
              "probability of improvement P(first > second) over seeds with its 95% stratified-bootstrap "
              f"interval (0.5: no difference), this round's verdict (from the Welch interval), {previous.name}'s "

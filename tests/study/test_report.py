@@ -321,3 +321,16 @@ def test_the_committed_page_and_figures_are_the_rebuild_of_the_committed_runs(tm
         # version is the one that drew the committed figures, else only that the figure is drawn
         if f"Matplotlib version{matplotlib.__version__}".encode() in committed:
             assert (docs / "figures" / name).read_bytes() == committed, name
+
+
+def test_previous_round_quotes_its_tables_not_notes_named_like_them(tmp_path):
+    """The previous round's page gives its three tables' sections, matched by their whole heading: a
+    notes section whose name only begins like one ("Pre-training that explores") stays on its page."""
+    from iscm_torchrl.study.report import FINETUNE_HEADING, PRETRAIN_HEADING, Round, previous_sections
+
+    page = tmp_path / "results.md"
+    page.write_text(f"# Results\n\n## {FINETUNE_HEADING}\n\nfine table\n\n## {PRETRAIN_HEADING}\n\nexplore table\n\n"
+                    "## Pre-training that explores\n\nnotes text\n\n## Fine-tuning at length\n\nmore notes\n")
+    text = "\n".join(previous_sections(Round("round 9", "before", str(page), "about")))
+    assert f"### {FINETUNE_HEADING}" in text and "fine table" in text and "explore table" in text
+    assert "notes text" not in text and "more notes" not in text
