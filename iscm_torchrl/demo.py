@@ -15,12 +15,11 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from iscm_torchrl.materials import MATERIAL_NAMES
-from iscm_torchrl.trainer.config_check import check_output_file, check_scene, check_seed, hydra_command
+from iscm_torchrl.trainer.config_check import check_output_file, check_scene, hydra_command
 
 
 def demo(cfg: DictConfig) -> None:
     """Run the command on ``cfg`` (configs/demo.yaml)."""
-    check_seed(cfg.seed)
     check_scene(cfg)
     if cfg.frames_png:
         check_output_file(Path(cfg.frames_png), "frames_png")

@@ -12,14 +12,13 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from iscm_torchrl.trainer.config_check import ConfigError, check_output_file, check_scene, check_seed, hydra_command
+from iscm_torchrl.trainer.config_check import ConfigError, check_output_file, check_scene, hydra_command
 
 
 def listen(cfg: DictConfig) -> None:
     """Run the command on ``cfg`` (configs/listen.yaml)."""
     import imageio.v2 as imageio
 
-    check_seed(cfg.seed)
     check_scene(cfg)
     if not cfg.out:
         raise ConfigError(f"out must be a path prefix (it writes <out>.wav and <out>.png), got {cfg.out!r}")

@@ -45,8 +45,13 @@ def _is_schedule(text: str) -> bool:
     return True
 
 
+def whole_at_least(least: int) -> tuple[str, Callable[[Any], bool]]:
+    """``ranged``'s words and test for a whole number of at least ``least``."""
+    return f"a whole number >= {least}", lambda v: v >= least
+
+
 POSITIVE_WHOLE = ("a positive whole number", lambda v: v > 0)
-WHOLE = ("a whole number >= 0", lambda v: v >= 0)
+WHOLE = whole_at_least(0)
 POSITIVE = ("positive", lambda v: v > 0)
 UNIT = ("in [0, 1]", lambda v: 0.0 <= v <= 1.0)
 DISCOUNT = ("in (0, 1]", lambda v: 0.0 < v <= 1.0)
@@ -83,7 +88,7 @@ class TaskConfig:
     name: str = MISSING
     env_id: str = MISSING
     control_mode: str = MISSING
-    max_episode_steps: int = MISSING
+    max_episode_steps: int = ranged(MISSING, *whole_at_least(1))
 
 
 _SCENE = SceneSettings()
@@ -128,7 +133,7 @@ class AgentConfig:
     actor_warmup: int = ranged(0, *WHOLE)
     pre_tanh_weight: float = ranged(0.0, ">= 0", lambda v: v >= 0)
     stddev_schedule: str = ranged("0.2", FORMS, _is_schedule)
-    seed_hold: int = ranged(1, "a whole number >= 1", lambda v: v >= 1)
+    seed_hold: int = ranged(1, *whole_at_least(1))
 
 
 @dataclass
@@ -171,12 +176,12 @@ class LoggerConfig:
 
 @dataclass
 class CollectorConfig:
-    workers: int = MISSING
+    workers: int = ranged(MISSING, *WHOLE)
 
 
 @dataclass
 class EnvConfig:
-    num_envs: int = MISSING
+    num_envs: int = ranged(MISSING, *whole_at_least(1))
     device: Optional[str] = MISSING
 
 
@@ -191,12 +196,12 @@ class TrainConfig:
     stage: Stage = MISSING
     init: Init = MISSING
     finetune_task: str = MISSING
-    seed: int = MISSING
+    seed: int = ranged(MISSING, *WHOLE)
     run_dir: str = MISSING
     resume: bool = MISSING
     snapshot: Optional[str] = MISSING
     export_dir: Optional[str] = MISSING
-    threads: Optional[int] = MISSING
+    threads: Optional[int] = ranged(MISSING, *whole_at_least(1))
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -210,12 +215,12 @@ class StudyConfig:
     preset: PresetConfig = MISSING
     task: TaskConfig = MISSING
     scene: SceneConfig = field(default_factory=SceneConfig)
-    seeds: int = MISSING
+    seeds: int = ranged(MISSING, *whole_at_least(1))
     agents: list[str] = MISSING
     finetune_task: str = MISSING
     root: str = MISSING
     results: str = MISSING
-    jobs: int = MISSING
+    jobs: int = ranged(MISSING, *whole_at_least(1))
     progress: bool = MISSING
     dry_run: bool = MISSING
 
@@ -230,7 +235,7 @@ class ReportConfig:
     notes: str = MISSING
     figures_dir: str = MISSING
     results: str = MISSING
-    bins: int = MISSING
+    bins: int = ranged(MISSING, *whole_at_least(1))
 
 
 @dataclass
@@ -240,11 +245,11 @@ class RecordConfig:
     task: Optional[TaskConfig] = None
     run: Optional[str] = MISSING
     stage: StageName = MISSING
-    seed: int = MISSING
-    episodes: int = MISSING
+    seed: int = ranged(MISSING, *WHOLE)
+    episodes: int = ranged(MISSING, *whole_at_least(1))
     out: Optional[str] = MISSING
-    size: int = MISSING
-    spectrogram_steps: int = MISSING
+    size: int = ranged(MISSING, *whole_at_least(16))
+    spectrogram_steps: int = ranged(MISSING, *whole_at_least(1))
 
 
 @dataclass
@@ -253,7 +258,7 @@ class DemoConfig:
 
     task: TaskConfig = MISSING
     scene: SceneConfig = field(default_factory=SceneConfig)
-    seed: int = MISSING
+    seed: int = ranged(MISSING, *WHOLE)
     frames_png: str = MISSING
 
 
@@ -263,7 +268,7 @@ class ListenConfig:
 
     task: TaskConfig = MISSING
     scene: SceneConfig = field(default_factory=SceneConfig)
-    seed: int = MISSING
+    seed: int = ranged(MISSING, *WHOLE)
     policy: ListenPolicy = MISSING
     out: str = MISSING
 
@@ -273,8 +278,8 @@ class ProbeConfig:
     """``python -m iscm_torchrl.probe`` (configs/probe.yaml)."""
 
     run: Optional[str] = MISSING
-    episodes: int = MISSING
-    seed: int = MISSING
+    episodes: int = ranged(MISSING, *whole_at_least(1))
+    seed: int = ranged(MISSING, *WHOLE)
 
 
 SCHEMAS: dict[str, Any] = {"train_schema": TrainConfig, "study_schema": StudyConfig, "report_schema": ReportConfig,

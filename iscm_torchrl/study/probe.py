@@ -171,9 +171,6 @@ def table(rows: list[dict[str, float]]) -> str:
 def run_probe(cfg: DictConfig) -> None:
     """``python -m iscm_torchrl.probe``: check ``cfg`` (configs/probe.yaml; a bad value raises
     ConfigError naming it), then run and print what was done."""
-    for key, least in (("episodes", 1), ("seed", 0)):
-        if cfg[key] < least:
-            raise ConfigError(f"{key} must be a whole number of at least {least}, got {cfg[key]!r}")
     run = Path(cfg.run) if cfg.run else None
     if run is None or not (run / "config.yaml").exists():
         raise ConfigError(f"run={cfg.run} is not a run directory (no config.yaml); pass run=<dir> of a trainer run")

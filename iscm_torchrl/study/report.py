@@ -296,8 +296,6 @@ def run_report(cfg: DictConfig) -> None:
     ConfigError naming it), then run and print what was done."""
     command = f"python -m iscm_torchrl.report preset={cfg.preset.name}" + (
         "" if cfg.page == "docs" else f" page={cfg.page}")
-    if cfg.bins < 1:
-        raise ConfigError(f"bins must be a whole number of at least 1, got {cfg.bins!r}")
     check_writable_dir(Path(cfg.figures_dir), "figures_dir")
     check_output_file(Path(cfg.results), "results", make_folder=True)
     check_same_preset(Path(cfg.results), cfg.preset.name)

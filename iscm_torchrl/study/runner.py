@@ -73,13 +73,10 @@ def scene_overrides(cfg: DictConfig) -> list[str]:
 
 
 def check_study(cfg: DictConfig) -> None:
-    """Raise ConfigError naming a bad ``seeds``, ``agents`` or ``scene`` value and what is allowed."""
-    if cfg.seeds < 1:
-        raise ConfigError(f"seeds must be a whole number of at least 1, got {cfg.seeds!r}")
+    """Raise ConfigError naming a bad ``root``, ``results``, ``agents`` or ``scene`` value and what is
+    allowed (``seeds`` and ``jobs``: their schema's ranges)."""
     for key in ("root", "results"):
         check_writable_dir(Path(cfg[key]), key)
-    if cfg.jobs < 1:
-        raise ConfigError(f"jobs must be a whole number of at least 1, got {cfg.jobs!r}")
     check_scene(cfg)
     unknown = [a for a in cfg.agents if a not in AGENT_STAGES]
     if unknown or not cfg.agents:

@@ -138,9 +138,6 @@ def run_record(cfg: DictConfig) -> None:
     run = Path(cfg.run) if cfg.run else None
     if run is None or not (run / "config.yaml").exists():
         raise ConfigError(f"run={cfg.run} is not a run directory (no config.yaml); pass run=<dir> of a trainer run")
-    for key, least in (("episodes", 1), ("size", 16), ("spectrogram_steps", 1), ("seed", 0)):
-        if cfg[key] < least:
-            raise ConfigError(f"{key} must be a whole number of at least {least}, got {cfg[key]!r}")
     if cfg.size % 8:  # the H.264 encoder's macro blocks
         raise ConfigError(f"size must be a multiple of 8, got {cfg.size}")
     try:

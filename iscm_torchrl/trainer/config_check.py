@@ -2,7 +2,8 @@
 
 Types, unknown keys and the values an enum allows are the schema's (configs/schema.py): hydra
 refuses them when it composes, and :func:`check_composes` turns its message into one line. The
-checks here are what a schema cannot say: ranges, group options and sweeps, paths, CUDA. They run
+checks here apply the ranges the schema's fields give (:func:`check_ranges`) and check what a schema
+cannot say: group options and sweeps, paths, CUDA, how values fit together. They run
 before anything is created (no run directory, no env), so bad input never leaves a half-made run
 behind; a command prints ``error: <message>`` and exits with code 2.
 """
@@ -17,6 +18,7 @@ import re
 import shutil
 import sys
 import tempfile
+import typing
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -24,11 +26,11 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 import iscm_torchrl.configs  # noqa: F401  (registers the configs' types in hydra's ConfigStore)
-from iscm_torchrl.configs.schema import AgentConfig, PresetConfig
+from iscm_torchrl.configs.schema import SCHEMAS, TrainConfig
 from iscm_torchrl.noise_schedule import parse_schedule
 
 __all__ = ["ConfigError", "check_argv", "check_config", "check_output_file", "check_ranges", "check_scene",
-           "check_seed", "check_writable_dir", "exit_on_config_error", "run_checked"]
+           "check_writable_dir", "exit_on_config_error", "run_checked"]
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 
@@ -62,13 +64,14 @@ def run_checked(app: Callable[[], None], config_name: str) -> None:
 
 def hydra_command(config_name: str, body: Callable[[DictConfig], None]) -> Callable[[], None]:
     """The ``main`` of a command: the command line checked (:func:`run_checked`), hydra composes
-    ``configs/<config_name>.yaml`` with it, and ``body`` runs on the config; a ConfigError it raises
-    is one line and exit code 2."""
+    ``configs/<config_name>.yaml`` with it, its values are checked against their schema's ranges
+    (:func:`check_ranges`), and ``body`` runs on the config; a ConfigError is one line and exit code 2."""
     import hydra
 
     @hydra.main(config_path=str(CONFIG_DIR), config_name=config_name, version_base="1.3")
     @exit_on_config_error
     def app(cfg: DictConfig) -> None:
+        check_ranges(cfg, SCHEMAS[f"{config_name}_schema"])
         body(cfg)
 
     return functools.partial(run_checked, app, config_name)
@@ -145,12 +148,6 @@ def check_output_file(path: Path, name: str, make_folder: bool = False) -> None:
     check_writable_dir(folder, f"{name}'s folder")
 
 
-def check_seed(seed: int) -> None:
-    """Raise ConfigError for a negative seed (the schema has made it a whole number)."""
-    if seed < 0:
-        raise ConfigError(f"seed must be a whole number >= 0, got {seed!r}")
-
-
 def check_argv(argv: list[str], config_dir: Path) -> None:
     """Check ``group=option`` arguments (and ``finetune_task=``) against the config files.
 
@@ -182,26 +179,20 @@ def check_scene(cfg: DictConfig) -> None:
 def check_config(cfg: DictConfig) -> None:
     """Check the ranges the trainer's schema (configs/schema.py) gives, and what it cannot say: the
     CUDA a device needs, optional packages, and how values fit together."""
-    check_seed(cfg.seed)
+    check_ranges(cfg, TrainConfig)
     if not cfg.run_dir.strip():
         raise ConfigError(f"run_dir must be a directory path, got {cfg.run_dir!r}")
     if cfg.env.device not in (None, "cpu", "cuda") and not str(cfg.env.device).startswith("cuda:"):
         raise ConfigError(f"unknown env.device {cfg.env.device!r}; allowed: cpu, cuda, cuda:<n>, null")
     if cfg.env.device is not None and str(cfg.env.device).startswith("cuda") and not _has_cuda():
         raise ConfigError(f"env.device={cfg.env.device} needs CUDA, which this machine lacks; use env.device=cpu")
-    if cfg.threads is not None and cfg.threads < 1:
-        raise ConfigError(f"threads must be a whole number >= 1 or null, got {cfg.threads!r}")
     if cfg.agent.curiosity == "none" and cfg.stage == "pretrain":
         raise ConfigError(f"agent={cfg.agent.name} has no pre-training; allowed stages: all, finetune, eval")
-    check_ranges(cfg.preset, PresetConfig, "preset")
-    check_ranges(cfg.agent, AgentConfig, "agent")
     for key in ("pretrain_frames", "finetune_frames"):
         if cfg.preset[key] % cfg.preset.frames_per_batch:
             raise ConfigError(f"preset.{key} ({cfg.preset[key]}) must be a multiple of preset.frames_per_batch "
                               f"({cfg.preset.frames_per_batch})")
     workers, fpb = cfg.collector.workers, cfg.preset.frames_per_batch
-    if workers < 0:
-        raise ConfigError(f"collector.workers must be a whole number >= 0, got {workers!r}")
     if workers > 0 and (fpb % workers or fpb // workers < cfg.preset.n_step):
         raise ConfigError(f"collector.workers={workers} splits preset.frames_per_batch={fpb} into one piece per "
                           f"worker, each at least preset.n_step={cfg.preset.n_step} frames: use a multiple of "
@@ -209,8 +200,6 @@ def check_config(cfg: DictConfig) -> None:
     for name, package in (("tensorboard", "tensorboard"), ("wandb", "wandb")):
         if cfg.logger[name] and importlib.util.find_spec(package) is None:
             raise ConfigError(f"logger.{name}=true needs the {package} package: pip install {package}")
-    if cfg.env.num_envs < 1:
-        raise ConfigError(f"env.num_envs must be a whole number >= 1, got {cfg.env.num_envs!r}")
     if cfg.env.num_envs > 1 and not _has_cuda():
         raise ConfigError(f"env.num_envs={cfg.env.num_envs} needs ManiSkill's GPU simulator and CUDA, which this "
                           "machine lacks; use env.num_envs=1")
@@ -245,13 +234,18 @@ def _cxx_compiler() -> str | None:
     return os.environ.get("CXX") or next(filter(None, map(shutil.which, ("g++", "c++", "clang++"))), None)
 
 
-def check_ranges(node: DictConfig, schema: type, prefix: str) -> None:
+def check_ranges(node: DictConfig, schema: type, prefix: str = "") -> None:
     """Raise ConfigError for the first value of ``node`` outside the range its ``schema`` field
-    gives (:func:`iscm_torchrl.configs.schema.ranged`; a null passes), named ``<prefix>.<key>``."""
+    gives (:func:`iscm_torchrl.configs.schema.ranged`; a null passes), named by its dotted key
+    (``preset.gamma``), in the nodes of ``schema``'s dataclass fields too."""
+    hints = typing.get_type_hints(schema)
     for f in dataclasses.fields(schema):
-        value = node.get(f.name)
+        value, name = node.get(f.name), f"{prefix}{f.name}"
         if "ok" in f.metadata and value is not None and not f.metadata["ok"](value):
-            raise ConfigError(f"{prefix}.{f.name} must be {f.metadata['allowed']}, got {value!r}")
+            raise ConfigError(f"{name} must be {f.metadata['allowed']}, got {value!r}")
+        inner = [t for t in (hints[f.name], *typing.get_args(hints[f.name])) if dataclasses.is_dataclass(t)]
+        if inner and isinstance(value, DictConfig):
+            check_ranges(value, inner[0], f"{name}.")
 
 
 # The agent keys each kind of curiosity reads (the schema has them all, null where an agent has no

@@ -53,5 +53,5 @@ def test_probe_bad_input_is_one_line_and_exit_2(tmp_path):
     r = run(f"run={tmp_path}")
     assert r.returncode == 2 and "no finished pre-training" in r.stderr and "Traceback" not in r.stderr
     r = run(f"run={tmp_path}", "episodes=0")
-    assert r.returncode == 2 and "episodes must be a whole number of at least 1" in r.stderr
+    assert r.returncode == 2 and "episodes must be a whole number >= 1" in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["config.yaml"]  # nothing created

@@ -82,7 +82,7 @@ def test_record_bad_input_is_one_line_and_exit_2(tmp_path):
     r = run("record", f"run={tmp_path}", "stage=best")
     assert r.returncode == 2 and "expected one of [pretrain, finetune_full" in r.stderr
     r = run("record", f"run={tmp_path}", "size=0")
-    assert r.returncode == 2 and "size must be a whole number of at least 16" in r.stderr
+    assert r.returncode == 2 and "size must be a whole number >= 16" in r.stderr
     r = run("record", f"run={tmp_path}", "size=100")
     assert r.returncode == 2 and "multiple of 8" in r.stderr
     r = run("record", f"run={tmp_path}", "task=push_out_glass")
