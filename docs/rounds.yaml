@@ -19,6 +19,16 @@ rounds:
       The second study (5 seeds, 20,000 fine-tuning frames, the paper code's agent; its arm's IK held still
       on reachable targets and its tool moved about ten times faster than the real arm's), its numbers as
       they are on its page [docs/results.md]({rel}); its runs' files are in `results/study/`.
+  round3:
+    name: round 3
+    before: before the task was calibrated
+    page: docs/round3/results.md
+    about: >-
+      The third study (5 seeds, 20,000 pre-training and fine-tuning frames, the control ICM-Random-PR,
+      the arm that goes where the action says, 1,000 seed frames, the scene of rounds 2-3: 4.5 cm cubes
+      that the tool's hover misses), its numbers as they are on its page [docs/round3/results.md]({rel});
+      its runs' files are in `results/round3/`.
 beside:
   round3: round2
+  round4: round3
   default: round1

@@ -1,7 +1,7 @@
 # python -m iscm_torchrl.study preset=study seeds=5
 defaults:
   - study_schema               # the types (configs/schema.py)
-  - preset: cpu                      # smoke | cpu | calibration | study | round3 | explore | paper (the trainer's presets)
+  - preset: cpu                      # smoke | cpu | calibration | study | round3 | explore | round4 | paper (the trainer's presets)
   - task: push_out_three             # pre-training task
   - scene: default            # the scene of both stages (scene=round3: rounds 2-3's env)
   - _self_

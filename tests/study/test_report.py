@@ -334,3 +334,20 @@ def test_previous_round_quotes_its_tables_not_notes_named_like_them(tmp_path):
     text = "\n".join(previous_sections(Round("round 9", "before", str(page), "about")))
     assert f"### {FINETUNE_HEADING}" in text and "fine table" in text and "explore table" in text
     assert "notes text" not in text and "more notes" not in text
+
+
+def test_round4_page_stands_beside_round3(tmp_path, few_resamples):
+    """The round-4 preset's page (docs/round4, ready for its study) quotes round 3's tables as they
+    are on docs/round3/results.md, its link from docs/round4, and round 3's verdicts beside its own."""
+    root = tmp_path / "runs"
+    for seed in range(2):
+        for agent, level in (("ddpg", -1.0), ("iscm", 0.0)):
+            _fake_run(root, agent, seed, level)
+    (root / "cpu").rename(root / "round4")
+    out = tmp_path / "docs"
+    text = make_report(root, "round4", out / "figures", out / "results.md", bins=4, command="report",
+                       page="docs/round4").read_text()
+    mine, quoted = text.split("## Round 3 (before the task was calibrated)")
+    assert "[docs/round3/results.md](../round3/results.md)" in quoted
+    assert "### Fine-tuning" in quoted and "| ICM-Random-PR | 5 | -1.00 ± 0.00 |" in quoted  # round 3's row
+    assert "| claim | numbers (Welch) | P(improvement) | verdict | round 3 verdict | changed |" in mine

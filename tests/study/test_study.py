@@ -77,7 +77,7 @@ def test_the_study_trains_the_stages_of_every_variant_at_every_preset():
     """The trainer config the study's command composes for each agent trains exactly the agent's
     stages, also at the cpu preset, whose main job fine-tunes from the encoder alone."""
     with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
-        for preset in ("cpu", "smoke", "round3"):
+        for preset in ("cpu", "smoke", "round3", "round4"):
             study = compose("study", overrides=[f"preset={preset}", f"agents=[{','.join(AGENT_STAGES)}]"])
             command = train_command(study)
             fixed = [a for a in command[command.index("-m", 2) + 1:] if "=" in a and not a.startswith(

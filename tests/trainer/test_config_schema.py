@@ -125,3 +125,14 @@ def test_an_old_run_config_is_upgraded_to_what_it_ran_with():
     assert scene_kwargs(old) == scene_kwargs(new) and "scene" not in old  # the input is left as it was
     today = upgrade(new)
     assert today == new  # a config with every key is unchanged
+
+
+def test_round4_preset_is_the_study_at_the_papers_fine_tuning_length():
+    """preset=round4: the study's settings (fp32, both fine-tunings, the reference's 4,000 seed frames),
+    the paper's 30,000 fine-tuning frames in a buffer that holds them all, issue 57's pre-training length."""
+    with initialize_config_module("iscm_torchrl.configs", version_base="1.3"):
+        study, round4 = (compose("config", overrides=[f"preset={p}"]).preset for p in ("study", "round4"))
+    assert (round4.finetune_frames, round4.pretrain_frames, round4.init_random_frames) == (30000, 20000, 4000)
+    assert round4.buffer_size >= max(round4.finetune_frames, round4.pretrain_frames)
+    differs = {k for k in study if study[k] != round4[k]}
+    assert differs == {"name", "finetune_frames"}

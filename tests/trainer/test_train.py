@@ -41,7 +41,7 @@ def test_multisync_collector_with_two_workers(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["task=push_out_nine"], "unknown task 'push_out_nine'; allowed: push_out_ceramic, push_out_metal"),
     (["agent=rnd"], "unknown agent 'rnd'; allowed: ddpg, ddpg_enc, icm, icm_random, iscm, iscm_reg"),
-    (["preset=huge"], "unknown preset 'huge'; allowed: calibration, cpu, explore, paper, round3, smoke, study"),
+    (["preset=huge"], "unknown preset 'huge'; allowed: calibration, cpu, explore, paper, round3, round4, smoke, study"),
     (["finetune_task=push_out_gold"], "unknown finetune_task 'push_out_gold'"),
     (["preset.pretrain_frames=0"], "preset.pretrain_frames must be a positive whole number, got 0"),
     (["preset.finetune_frames=-50"], "preset.finetune_frames must be a positive whole number, got -50"),
