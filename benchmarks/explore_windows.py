@@ -91,7 +91,9 @@ def window_rows(root: Path, live: Path | None) -> tuple[list[list[str]], dict]:
             impacts, success, sound = (logs(run, f) for f in ("explore/impacts", "train/success",
                                                               "explore/sound_fraction"))
             saturation, height = logs(run, "train/action_saturation"), logs(run, "explore/tool_height")
-            last = int(impacts[-1, 0]) if len(impacts) else 0
+            # the frames run so far: the update metrics' last log (every 200 frames, at the stage's end
+            # too), not the last episode's end, which falls a few frames short of a window's
+            last = int(saturation[-1, 0]) if len(saturation) else 0
             starts = range(0, last - WINDOW + 1, WINDOW)
             curve = []
             for a in starts:

@@ -81,9 +81,10 @@ def test_task_calibration_table_is_the_committed_runs_and_the_script_runs():
         assert 0 <= float(cells[2]) <= 100 and float(cells[3]) >= 0 and 0 < float(cells[-1]) < 0.87 * 6.5
 
 
-def test_explore_windows_remedy_rows_are_the_notes_rows():
-    """benchmarks/explore_windows.py on the committed exports prints the remedy table and the uniform
-    random actions' figure that docs/results_notes.md's section on exploring in pre-training holds."""
+def test_explore_windows_rows_are_the_notes_rows():
+    """benchmarks/explore_windows.py on the committed exports prints the windows table, the remedy
+    table and the uniform random actions' figure that docs/results_notes.md's section on exploring in
+    pre-training holds."""
     notes = (ROOT / "docs" / "results_notes.md").read_text()
     r = subprocess.run([sys.executable, "benchmarks/explore_windows.py", "results/explore"], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
@@ -91,5 +92,7 @@ def test_explore_windows_remedy_rows_are_the_notes_rows():
     tables = r.stdout.split("\n\n")
     remedy_rows = [row for row in tables[-1].splitlines() if row.startswith("| ") and "---" not in row][1:]
     assert len(remedy_rows) >= 8 and all(row in notes.splitlines() for row in remedy_rows), remedy_rows
+    window_rows = [row for row in tables[1].splitlines() if row.startswith("| ") and "---" not in row][1:]
+    assert len(window_rows) >= 2 * 11 and all(row in notes.splitlines() for row in window_rows), window_rows
     uniform = re.search(r"impacts an episode (\S+ ± \S+ \(\d+ episodes\))", r.stdout).group(1)
     assert uniform in notes
