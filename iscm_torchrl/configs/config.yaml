@@ -4,7 +4,7 @@ defaults:
   - task: push_out_three       # pre-training task (with sound)
   - scene: default            # the scene of both stages (scene=round3: rounds 2-3's env)
   - agent: iscm                # iscm | iscm_reg | icm | icm_random (a control) | ddpg | ddpg_enc
-  - preset: cpu                # smoke (a minute) | cpu (the main job, under 30 minutes here) | study | paper (GPU)
+  - preset: cpu                # smoke (a minute) | cpu (the main job, under 30 minutes here) | calibration | study | round3 | explore | round4 | paper (GPU)
   - _self_
   - override hydra/job_logging: disabled
 

@@ -201,7 +201,7 @@ class TrainConfig:
     resume: bool = MISSING
     snapshot: Optional[str] = MISSING
     export_dir: Optional[str] = MISSING
-    threads: Optional[int] = ranged(MISSING, *whole_at_least(1))
+    threads: Optional[int] = ranged(MISSING, "a whole number >= 1 or null", lambda v: v >= 1)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     env: EnvConfig = field(default_factory=EnvConfig)

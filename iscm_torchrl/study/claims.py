@@ -137,7 +137,7 @@ def page_sections(page: Path) -> list[str]:
 def previous_verdicts(page: Path) -> dict[str, str]:
     """An earlier round's verdict for each claim, by the claim's text: the ``verdict`` column of the
     claims table in its page's own claims section (not the tables of the rounds it quotes)."""
-    section = next((s for s in page_sections(page) if s.splitlines()[0] == CLAIMS_HEADING), "")
+    section = next((s for s in page_sections(page) if s.partition("\n")[0] == CLAIMS_HEADING), "")
     rows = [ln.strip("|").split(" | ") for ln in section.splitlines() if ln.startswith("| ")]
     if not rows or rows[0][0].strip() != "claim":
         return {}

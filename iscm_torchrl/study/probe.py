@@ -170,7 +170,7 @@ def table(rows: list[dict[str, float]]) -> str:
 
 def run_probe(cfg: DictConfig) -> None:
     """``python -m iscm_torchrl.probe``: check ``cfg`` (configs/probe.yaml; a bad value raises
-    ConfigError naming it), then run and print what was done."""
+    ConfigError naming it; the ranges, hydra_command's), then run and print what was done."""
     run = Path(cfg.run) if cfg.run else None
     if run is None or not (run / "config.yaml").exists():
         raise ConfigError(f"run={cfg.run} is not a run directory (no config.yaml); pass run=<dir> of a trainer run")

@@ -106,7 +106,7 @@ def previous_sections(previous: Round) -> list[str]:
     page = REPO / previous.page
     if not page.exists():
         return [f"({previous.page} is missing)"]
-    keep = [sec for sec in page_sections(page) if sec.splitlines()[0] in QUOTED]
+    keep = [sec for sec in page_sections(page) if sec.partition("\n")[0] in QUOTED]
     return [line for sec in keep for line in ("### " + sec.strip()).splitlines() + [""]]
 
 
@@ -293,7 +293,7 @@ def check_same_preset(results: Path, preset: str) -> None:
 
 def run_report(cfg: DictConfig) -> None:
     """``python -m iscm_torchrl.report``: check ``cfg`` (configs/report.yaml; a bad value raises
-    ConfigError naming it), then run and print what was done."""
+    ConfigError naming it; the ranges, hydra_command's), then run and print what was done."""
     command = f"python -m iscm_torchrl.report preset={cfg.preset.name}" + (
         "" if cfg.page == "docs" else f" page={cfg.page}")
     check_writable_dir(Path(cfg.figures_dir), "figures_dir")

@@ -134,7 +134,7 @@ def record(run: Path, stage: str, task: DictConfig | None, seed: int, episodes: 
 
 def run_record(cfg: DictConfig) -> None:
     """``python -m iscm_torchrl.record``: check ``cfg`` (configs/record.yaml; a bad value raises
-    ConfigError naming it), then run and print what was done."""
+    ConfigError naming it; the ranges, hydra_command's), then run and print what was done."""
     run = Path(cfg.run) if cfg.run else None
     if run is None or not (run / "config.yaml").exists():
         raise ConfigError(f"run={cfg.run} is not a run directory (no config.yaml); pass run=<dir> of a trainer run")

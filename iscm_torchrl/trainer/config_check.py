@@ -240,10 +240,12 @@ def check_ranges(node: DictConfig, schema: type, prefix: str = "") -> None:
     (``preset.gamma``), in the nodes of ``schema``'s dataclass fields too."""
     hints = typing.get_type_hints(schema)
     for f in dataclasses.fields(schema):
+        inner = [t for t in (hints[f.name], *typing.get_args(hints[f.name])) if dataclasses.is_dataclass(t)]
+        if "ok" not in f.metadata and not inner:  # read only what is checked (an interpolation may not resolve)
+            continue
         value, name = node.get(f.name), f"{prefix}{f.name}"
         if "ok" in f.metadata and value is not None and not f.metadata["ok"](value):
             raise ConfigError(f"{name} must be {f.metadata['allowed']}, got {value!r}")
-        inner = [t for t in (hints[f.name], *typing.get_args(hints[f.name])) if dataclasses.is_dataclass(t)]
         if inner and isinstance(value, DictConfig):
             check_ranges(value, inner[0], f"{name}.")
 
