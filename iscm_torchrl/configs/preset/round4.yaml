@@ -2,8 +2,8 @@
 # python -m iscm_torchrl.report preset=round4 page=docs/round4 (beside round 3's, docs/rounds.yaml).
 # The study's settings on the calibrated scene (the defaults since issue 56) with the reference's 4,000
 # seed frames, fine-tuning at the paper's length, 30,000 frames (into the cpu preset's 30,000 buffer:
-# no wrap), and the pre-training length that issue 57's rule gives (docs/results_notes.md, "How long
-# until curiosity explores").
+# no wrap), and the pre-training length that issue 57's rule gave: 20,000 frames, no window of its
+# 50,000-frame runs qualifying (docs/results_notes.md, "How long until curiosity explores").
 defaults:
   - study
   - _self_
